@@ -1,0 +1,403 @@
+"""Experiment configs: TOML -> frozen dataclasses, strict validation, a resolved copy and its hash.
+
+One schema for the whole project. A section is a frozen dataclass; its fields carry the defaults;
+the loader walks the type hints, so adding a field (or a section) is one line. Unknown keys,
+wrong types and out-of-range values raise `ConfigError` with one line naming the key.
+Units are SI throughout (s, m, N, rad); the only exception are documented `*_deg` fields (none yet).
+"""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import tomllib
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .errors import ConfigError
+
+MUSCLES = ("sol", "gas", "vas", "rec", "glu", "ham")
+# The Hill config's default pattern P1 (model.md §10, Nelder-Mead optimum of the Hatze variant), s.
+P1 = (0.0556, 0.0500, 0.0, 0.0285, 0.0, 0.0184)
+DATA_DIR = Path(__file__).parent / "data"
+PARAMETER_SETS = {"A": DATA_DIR / "set_a.toml", "B": DATA_DIR / "set_b.toml"}
+
+
+def _choice(path: str, value: str, allowed) -> None:
+    """Raise unless value is one of allowed."""
+    if value not in allowed:
+        raise ConfigError(f"{path}: expected one of {', '.join(map(repr, allowed))}, got {value!r}")
+
+
+def _positive(path: str, value: float, strict: bool = True) -> None:
+    """Raise unless value > 0 (or >= 0 when not strict)."""
+    if not math.isfinite(value) or value < 0 or (strict and value == 0):
+        raise ConfigError(f"{path}: expected a {'positive' if strict else 'non-negative'} number, got {value!r}")
+
+
+def _length(path: str, value, n: int) -> None:
+    """Raise unless value is None or has n entries."""
+    if value is not None and len(value) != n:
+        raise ConfigError(f"{path}: expected {n} values, got {len(value)}")
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    """Which model: parameter set, CE model and the variants of each element."""
+
+    parameter_set: str = "A"          # "A", "B" or a path to a parameter TOML (relative to the config)
+    muscle: str = "hill"              # CE model: a key of jumpopt.simulate.registry.CE_MODELS
+    activation: str = "lemaire"       # "lemaire" (Lemaire 2016 / Curtin) or "hatze" (Hatze, 1993 lineage)
+    force_length: str = "quartic"     # "quartic" (Lemaire 2016) or "parabolic" (van Soest & Bobbert 1993)
+    force_velocity: str = "2019"      # "2019" (van Soest et al. 2019) or "1993" (with vfact)
+    fl_floor: float | None = None     # lower clamp of f_L; None: 1e-6 (quartic), 1e-5 (parabolic)
+    pee: bool = True                  # parallel elastic element on
+    heel_contact: bool = True         # heel-floor contact as the toe-joint upper limit in push-off
+    heel_stiffness: float | None = None  # N m/rad; None: the parameter set's (3000)
+    heel_damping: float = 0.0         # N m s/rad, acts only while the heel spring is compressed
+    gravity: float = 9.81             # m/s^2
+    muscle_forces: bool = True        # False removes all muscle moments (passive-fall tests)
+
+    def validate(self, p: str) -> None:
+        """Check choices and ranges."""
+        _choice(f"{p}.activation", self.activation, ("lemaire", "hatze"))
+        _choice(f"{p}.force_length", self.force_length, ("quartic", "parabolic"))
+        _choice(f"{p}.force_velocity", self.force_velocity, ("2019", "1993"))
+        from .simulate.registry import CE_MODELS  # late import: the registry imports kernels
+        _choice(f"{p}.muscle", self.muscle, tuple(CE_MODELS))
+        if self.fl_floor is not None:
+            _positive(f"{p}.fl_floor", self.fl_floor)
+        if self.heel_stiffness is not None:
+            _positive(f"{p}.heel_stiffness", self.heel_stiffness, strict=False)
+        _positive(f"{p}.heel_damping", self.heel_damping, strict=False)
+        _positive(f"{p}.gravity", self.gravity)
+
+
+@dataclass(frozen=True)
+class ActivationConfig:
+    """Activation constants. Lemaire form (model.md §5.2) and Hatze overrides (§5.1)."""
+
+    tau_act: float = 0.080            # s, Lemaire activation time constant
+    tau_deact: float = 0.100          # s, Lemaire deactivation time constant
+    k: float = 0.35                   # Lemaire q(gamma) half-saturation
+    n: float = 2.0                    # Lemaire q(gamma) exponent
+    q_min: float = 0.005              # floor of q in the Lemaire form (Lemaire's code: 1e-10)
+    getal: float | None = None        # Hatze l/mol; None: the parameter set's
+    exphat: float | None = None       # Hatze exponent nu; None: the parameter set's
+
+    def validate(self, p: str) -> None:
+        """Check ranges."""
+        for name in ("tau_act", "tau_deact", "k", "n", "q_min"):
+            _positive(f"{p}.{name}", getattr(self, name))
+        if self.q_min >= 1:
+            raise ConfigError(f"{p}.q_min: expected a number below 1, got {self.q_min!r}")
+        for name in ("getal", "exphat"):
+            if getattr(self, name) is not None:
+                _positive(f"{p}.{name}", getattr(self, name))
+
+
+@dataclass(frozen=True)
+class InitialStateConfig:
+    """The start: static equilibrium (model.md §7.2) or an explicit state used exactly as given."""
+
+    mode: str = "equilibrium"         # "equilibrium" or "explicit"
+    biarticular_force: float = 100.0  # N, SEE force of gas, rec, ham in the 2019 load-sharing rule
+    com_over_toe: bool = False        # solve phi_1 so the COM is over the toe (§7.1 option)
+    phi: tuple[float, ...] | None = None     # rad; equilibrium: None = the set's squat posture
+    phid: tuple[float, ...] | None = None    # rad/s (explicit only; default 0)
+    lcerel: tuple[float, ...] | None = None  # explicit only
+    gamma: tuple[float, ...] | None = None   # explicit only (Lemaire: [0,1]; Hatze: mol/l)
+    stim0: tuple[float, ...] | None = None   # explicit only
+
+    def validate(self, p: str) -> None:
+        """Check mode and vector lengths; explicit mode needs every vector."""
+        _choice(f"{p}.mode", self.mode, ("equilibrium", "explicit"))
+        _positive(f"{p}.biarticular_force", self.biarticular_force)
+        for name, n in (("phi", 4), ("phid", 4), ("lcerel", 6), ("gamma", 6), ("stim0", 6)):
+            _length(f"{p}.{name}", getattr(self, name), n)
+        if self.mode == "explicit":
+            for name in ("phi", "lcerel", "gamma", "stim0"):
+                if getattr(self, name) is None:
+                    raise ConfigError(f"{p}.{name}: required when mode = 'explicit'")
+            if self.com_over_toe:
+                raise ConfigError(f"{p}.com_over_toe: only with mode = 'equilibrium'")
+        elif any(getattr(self, n) is not None for n in ("phid", "lcerel", "gamma", "stim0")):
+            raise ConfigError(f"{p}: phid, lcerel, gamma and stim0 are only used with mode = 'explicit'")
+
+
+@dataclass(frozen=True)
+class StimulationConfig:
+    """Bang-bang stimulation (model.md §6): muscle m switches from stim0 to 1 at switch_times[m]."""
+
+    switch_times: tuple[float, ...] = P1   # s, order sol gas vas rec glu ham
+
+    def validate(self, p: str) -> None:
+        """Six finite times."""
+        _length(f"{p}.switch_times", self.switch_times, 6)
+        if not all(math.isfinite(t) for t in self.switch_times):
+            raise ConfigError(f"{p}.switch_times: expected finite numbers")
+
+
+@dataclass(frozen=True)
+class IntegratorConfig:
+    """Integrator and stop rules (model.md §8)."""
+
+    method: str = "adaptive"          # "adaptive" (Dormand-Prince 5(4)) or "heun"
+    dt: float = 1e-5                  # s, Heun step
+    switch_mode: str = "breakpoint"   # Heun: "stage" (STIM at stage times, t > T) or "breakpoint"
+    rtol: float = 1e-9                # adaptive: relative tolerance
+    atol: float = 1e-9                # adaptive: absolute tolerance
+    max_steps: int = 20_000           # adaptive: accepted+rejected step cap -> status step_cap
+    h_min: float = 1e-12              # s, adaptive: smallest step before status step_cap
+    record_dt: float = 1e-3           # s, trajectory sampling (0: no trajectory)
+    t_after_last_switch: float = 0.6  # s, t_max = max(switch_times, 0) + this
+    lcerel_min: float = 0.3           # guard: stop when any lcerel leaves (min, max)
+    lcerel_max: float = 1.8
+    takeoff_detection: bool = True    # test-only switch: False integrates to t_max
+    motion_threshold: float = 0.01    # m/s, COM upward speed that starts pushoff_from_motion
+
+    def validate(self, p: str) -> None:
+        """Check choices and ranges."""
+        _choice(f"{p}.method", self.method, ("adaptive", "heun"))
+        _choice(f"{p}.switch_mode", self.switch_mode, ("stage", "breakpoint"))
+        for name in ("dt", "rtol", "atol", "h_min", "t_after_last_switch", "motion_threshold"):
+            _positive(f"{p}.{name}", getattr(self, name))
+        _positive(f"{p}.record_dt", self.record_dt, strict=False)
+        if self.max_steps < 1:
+            raise ConfigError(f"{p}.max_steps: expected a positive integer, got {self.max_steps!r}")
+        if not 0 < self.lcerel_min < 1 < self.lcerel_max:
+            raise ConfigError(f"{p}.lcerel_min/lcerel_max: expected 0 < lcerel_min < 1 < lcerel_max")
+        if self.dt > 1e-2:
+            raise ConfigError(f"{p}.dt: expected at most 0.01 s, got {self.dt!r}")
+
+
+@dataclass(frozen=True)
+class Config:
+    """A whole experiment: model, start, stimulation, integrator (and later GA and run sections)."""
+
+    name: str = "jump"
+    description: str = ""
+    model: ModelConfig = field(default_factory=ModelConfig)
+    activation: ActivationConfig = field(default_factory=ActivationConfig)
+    initial_state: InitialStateConfig = field(default_factory=InitialStateConfig)
+    stimulation: StimulationConfig = field(default_factory=StimulationConfig)
+    integrator: IntegratorConfig = field(default_factory=IntegratorConfig)
+    base_dir: str = field(default=".", metadata={"internal": True})  # folder the config came from
+
+    def validate(self, p: str = "") -> None:
+        """Validate every section."""
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if dataclasses.is_dataclass(value):
+                value.validate(f.name)
+        parameter_set_path(self)  # raises when the set is unknown or missing
+
+
+# ---------------------------------------------------------------------------------------------
+# generic loading
+
+
+def _type_name(tp) -> str:
+    """A readable name of a field type for error messages."""
+    names = {float: "a number", int: "an integer", bool: "true or false", str: "a string"}
+    origin = typing.get_origin(tp)
+    if origin in (types.UnionType, typing.Union):
+        return " or ".join(_type_name(a) for a in typing.get_args(tp) if a is not type(None))
+    if origin is tuple:
+        return "a list of numbers"
+    return names.get(tp, str(tp))
+
+
+def _convert(path: str, value, tp):
+    """Check value against the type hint tp and return it converted (lists -> tuples)."""
+    origin = typing.get_origin(tp)
+    if origin in (types.UnionType, typing.Union):
+        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        return _convert(path, value, args[0])
+    if origin is tuple:
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(f"{path}: expected {_type_name(tp)}, got {value!r}")
+        return tuple(_convert(f"{path}[{i}]", v, float) for i, v in enumerate(value))
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{path}: expected true or false, got {value!r}")
+        return value
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{path}: expected an integer, got {value!r}")
+        return value
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"{path}: expected a number, got {value!r}")
+        return float(value)
+    if tp is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{path}: expected a string, got {value!r}")
+        return value
+    raise TypeError(tp)
+
+
+def _build(cls, data: dict, path: str):
+    """Build dataclass cls from a dict, rejecting unknown keys and wrong types."""
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls) if not f.metadata.get("internal")}
+    kwargs = {}
+    for key, value in data.items():
+        where = f"{path}.{key}" if path else key
+        if key not in fields:
+            raise ConfigError(f"{where}: unknown key (expected one of {', '.join(fields)})")
+        tp = hints[key]
+        if dataclasses.is_dataclass(tp):
+            if not isinstance(value, dict):
+                raise ConfigError(f"{where}: expected a [{where}] table")
+            kwargs[key] = _build(tp, value, where)
+        else:
+            kwargs[key] = _convert(where, value, tp)
+    return cls(**kwargs)
+
+
+def from_dict(data: dict, base_dir: str | Path = ".") -> Config:
+    """Build and validate a Config from a plain dict (as read from TOML)."""
+    config = dataclasses.replace(_build(Config, data, ""), base_dir=str(base_dir))
+    config.validate()
+    return config
+
+
+def load_config(path: str | Path) -> Config:
+    """Read a TOML config; errors name the file and the key."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: config file not found") from None
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read ({exc.strerror})") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML ({exc})") from None
+    try:
+        return from_dict(data, base_dir=path.resolve().parent)
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: {exc}") from None
+
+
+def to_dict(config) -> dict:
+    """The config as a plain nested dict (tuples as lists, None values left out)."""
+    out = {}
+    for f in dataclasses.fields(config):
+        if f.metadata.get("internal"):
+            continue
+        value = getattr(config, f.name)
+        if dataclasses.is_dataclass(value):
+            out[f.name] = to_dict(value)
+        elif value is not None:
+            out[f.name] = list(value) if isinstance(value, tuple) else value
+    return out
+
+
+def parse_value(text: str):
+    """Parse the value of a `--set key=value` override as a TOML value (bare words are strings)."""
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        if text.replace("_", "").replace("-", "").isalnum() and not text[:1].isdigit():
+            return text
+        raise ConfigError(f"--set: cannot parse value {text!r}") from None
+
+
+def with_overrides(config: Config, overrides: dict) -> Config:
+    """A copy of config with dotted keys replaced, e.g. {"integrator.dt": 1e-6}; validated."""
+    data = to_dict(config)
+    for key, value in overrides.items():
+        parts = key.split(".")
+        node = data
+        for part in parts[:-1]:
+            if part not in node or not isinstance(node[part], dict):
+                sections = [k for k, v in data.items() if isinstance(v, dict)]
+                raise ConfigError(f"{key}: unknown section {part!r} (expected one of {', '.join(sections)})")
+            node = node[part]
+        if value is None:
+            node.pop(parts[-1], None)      # back to the default
+        else:
+            node[parts[-1]] = list(value) if isinstance(value, tuple) else value
+    return from_dict(data, base_dir=config.base_dir)
+
+
+# ---------------------------------------------------------------------------------------------
+# parameter sets, resolved copy, hash
+
+
+def parameter_set_path(config: Config) -> Path:
+    """The TOML file of the config's parameter set."""
+    name = config.model.parameter_set
+    if name in PARAMETER_SETS:
+        return PARAMETER_SETS[name]
+    path = Path(config.base_dir) / name
+    if not path.is_file():
+        raise ConfigError(f"model.parameter_set: expected 'A', 'B' or an existing file, got {name!r}")
+    return path
+
+
+def load_parameter_set(config: Config) -> dict:
+    """The raw parameter-set tables."""
+    path = parameter_set_path(config)
+    try:
+        return tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML ({exc})") from None
+
+
+def _toml_value(value) -> str:
+    """One value in TOML syntax."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return repr(value) if math.isfinite(value) else ("nan" if math.isnan(value) else ("inf" if value > 0 else "-inf"))
+    if isinstance(value, (int,)):
+        return str(value)
+    if isinstance(value, str):
+        return json.dumps(value)
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    raise TypeError(type(value))
+
+
+def dumps_toml(data: dict, prefix: str = "") -> str:
+    """A nested dict of scalars and lists as TOML text (scalars first, then tables)."""
+    lines = [f"{k} = {_toml_value(v)}" for k, v in data.items() if not isinstance(v, dict)]
+    for k, v in data.items():
+        if isinstance(v, dict):
+            name = f"{prefix}.{k}" if prefix else k
+            lines.append(f"\n[{name}]")
+            lines.append(dumps_toml(v, name))
+    return "\n".join(line for line in lines if line != "")
+
+
+def resolved_dict(config: Config) -> dict:
+    """Everything that determines a result: the config plus the parameter-set content hash."""
+    data = to_dict(config)
+    digest = hashlib.sha256(parameter_set_path(config).read_bytes()).hexdigest()
+    data["model"]["parameter_set_sha256"] = digest
+    return data
+
+
+def resolved_toml(config: Config) -> str:
+    """The resolved config as TOML (with every default written out)."""
+    return dumps_toml(resolved_dict(config)) + "\n"
+
+
+def config_hash(config: Config) -> str:
+    """A short stable hash of the resolved config (first 16 hex digits of a SHA-256)."""
+    canonical = json.dumps(resolved_dict(config), sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(canonical.encode()).hexdigest()[:16]
+
+
+def loads_resolved(text: str, base_dir: str | Path = ".") -> Config:
+    """Read back a resolved TOML copy (the parameter-set hash line is dropped)."""
+    data = tomllib.loads(text)
+    data.get("model", {}).pop("parameter_set_sha256", None)
+    return from_dict(data, base_dir=base_dir)

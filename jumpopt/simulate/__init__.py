@@ -1,0 +1,143 @@
+"""The simulation façade: one entry point over CE models and integrators, with a written contract.
+
+`Simulator(config)` builds the model arrays, the initial state and the CE model's setup once;
+`Simulator.run(switch_times)` integrates one push-off and returns a `SimResult`. It never raises for
+any finite switch-time vector: every failure is a `Status`. `simulate(config, switch_times, **overrides)`
+is the one-call form.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..config import Config, load_config, with_overrides
+from ..equilibrium import initial_state
+from ..errors import ConfigError
+from ..model.params import MP_STIM0, MP_SWITCH, SP_G, build_model_arrays
+from . import integrators as I
+from . import layout as L
+from .registry import get_ce_model
+from .result import SimResult, Status, trajectory_frame
+
+__all__ = ["Simulator", "simulate", "SimResult", "Status"]
+
+# short names accepted by simulate(**overrides) besides dotted keys ("integrator.dt")
+ALIASES = {"integrator": "integrator.method", "method": "integrator.method", "dt": "integrator.dt",
+           "switch_mode": "integrator.switch_mode", "rtol": "integrator.rtol", "atol": "integrator.atol",
+           "record_dt": "integrator.record_dt", "muscle": "model.muscle", "max_steps": "integrator.max_steps",
+           "takeoff_detection": "integrator.takeoff_detection"}
+
+
+class Simulator:
+    """A compiled, initialised model of one config; `run` simulates one switch-time vector."""
+
+    def __init__(self, config: Config):
+        self.config = config
+        self.arrays = build_model_arrays(config)
+        self.init = initial_state(config, self.arrays)
+        self.ce = get_ce_model(config.model.muscle)
+        self.setup = self.ce.setup(config, self.arrays, self.init)
+        ic = config.integrator
+        self._kernel = I.dopri5 if ic.method == "adaptive" else I.heun
+        y0 = np.zeros(L.N_SHARED + self.setup.y_ce.size)
+        y0[L.Y_PHI:L.Y_PHI + 4] = self.init.phi
+        y0[L.Y_PHID:L.Y_PHID + 4] = self.init.phid
+        y0[L.Y_GAMMA:L.Y_GAMMA + 6] = self.init.gamma
+        y0[L.N_SHARED:] = self.setup.y_ce
+        self.y0 = y0
+        self.mp = self.arrays.mp.copy()
+        self.mp[:, MP_STIM0] = self.init.stim0
+        self.iopts = np.zeros(I.N_IOPTS, dtype=np.int64)
+        self.iopts[I.IO_SWITCH_MODE] = 1 if (ic.switch_mode == "breakpoint" or ic.method == "adaptive") else 0
+        self.iopts[I.IO_TAKEOFF] = int(ic.takeoff_detection)
+        self.iopts[I.IO_MAX_STEPS] = ic.max_steps
+        self.record_dt = ic.record_dt
+        if ic.method == "heun" and ic.record_dt > 0:
+            self.record_dt = max(1, round(ic.record_dt / ic.dt)) * ic.dt   # rows land on steps
+
+    def _options(self, t_max: float, record: bool) -> np.ndarray:
+        """The float option vector of the integrators."""
+        ic = self.config.integrator
+        opts = np.zeros(I.N_OPTS)
+        opts[I.O_DT] = ic.dt
+        opts[I.O_T_MAX] = t_max
+        opts[I.O_RECORD_DT] = self.record_dt if record else 0.0
+        opts[I.O_LCEREL_MIN] = ic.lcerel_min
+        opts[I.O_LCEREL_MAX] = ic.lcerel_max
+        opts[I.O_MOTION] = ic.motion_threshold
+        opts[I.O_RTOL] = ic.rtol
+        opts[I.O_ATOL] = ic.atol
+        opts[I.O_H_MIN] = ic.h_min
+        opts[I.O_H0] = 1e-4
+        opts[I.O_G] = self.arrays.sp[SP_G]
+        return opts
+
+    def run(self, switch_times=None, record: bool = True) -> SimResult:
+        """Simulate one push-off for six switch times (s; None = the config's pattern)."""
+        T = np.array(self.config.stimulation.switch_times if switch_times is None else switch_times, float)
+        if T.shape != (6,) or not np.all(np.isfinite(T)):
+            raise ConfigError(f"switch_times: expected 6 finite numbers (s), got {T.tolist()}")
+        t_max = max(float(T.max()), 0.0) + self.config.integrator.t_after_last_switch
+        record = record and self.record_dt > 0
+        n_rec = int(t_max / self.record_dt) + 3 if record else 0
+        rec = np.zeros((max(n_rec, 1), I.REC_COLS))
+        self.iopts[I.IO_MAX_REC] = n_rec
+        mp = self.mp.copy()
+        mp[:, MP_SWITCH] = T
+        y_out = np.empty_like(self.y0)
+        z_out = np.empty_like(self.setup.z)
+        info = np.zeros(I.N_INFO)
+        self._kernel(self.ce.rhs, self.ce.advance, self.y0, self.setup.z, T, self.init.stim0, self.arrays.sp, mp,
+                     self.setup.cp, self.arrays.ip, self._options(t_max, record), self.iopts, y_out, z_out, rec, info)
+        return self._result(T, info, y_out, z_out, rec if record else None)
+
+    def _result(self, T, info, y, z, rec) -> SimResult:
+        """Assemble the SimResult from the kernel's outputs (model.md §8.2-8.5)."""
+        status = Status(int(info[I.I_STATUS]))
+        t_stop = float(info[I.I_T_STOP])
+        g = self.arrays.sp[SP_G]
+        if status == Status.OK:
+            vy = float(info[I.I_COMVY])
+            height = float(info[I.I_COMY]) + max(vy, 0.0) ** 2 / (2.0 * g)
+        elif status == Status.NON_FINITE:
+            height = float(info[I.I_Y_LAST])
+        else:
+            height = float(info[I.I_COMY])
+        if not np.isfinite(height):
+            height = float(info[I.I_Y_LAST]) if np.isfinite(info[I.I_Y_LAST]) else 0.0
+        t_motion = float(info[I.I_T_MOTION])
+        state = {"phi": y[L.Y_PHI:L.Y_PHI + 4].copy(), "phid": y[L.Y_PHID:L.Y_PHID + 4].copy(),
+                 "gamma": y[L.Y_GAMMA:L.Y_GAMMA + 6].copy(), "y": y.copy(), "z": z.copy()}
+        extras = self.ce.summarize(y, z, self.setup) if self.ce.summarize else {}
+        traj = None
+        if rec is not None:
+            traj = trajectory_frame(rec[:int(info[I.I_N_REC])], self.setup.extra_columns)
+        return SimResult(
+            height=height,
+            height_above_standing=height - self.arrays.standing_height,
+            takeoff_time=t_stop,
+            pushoff_from_switch=max(t_stop - max(0.0, float(T.min())), 0.0),
+            pushoff_from_motion=t_stop - t_motion if t_motion >= 0 else 0.0,
+            ce_work=tuple(float(v) for v in y[L.Y_WORK:L.Y_WORK + 6]),
+            status=status, t_stop=t_stop, state=state,
+            n_steps=int(info[I.I_N_STEPS]), n_rejected=int(info[I.I_N_REJECTED]), n_rhs=int(info[I.I_N_RHS]),
+            switch_times=tuple(float(t) for t in T), extras=extras, trajectory=traj)
+
+
+def resolve_overrides(overrides: dict) -> dict:
+    """Map short override names (dt, integrator, ...) to dotted config keys."""
+    out = {}
+    for key, value in overrides.items():
+        if "." not in key and key not in ALIASES:
+            raise ConfigError(f"{key}: unknown override (use a dotted key such as 'integrator.dt', or one of "
+                              f"{', '.join(ALIASES)})")
+        out[ALIASES.get(key, key)] = value
+    return out
+
+
+def simulate(config, switch_times=None, *, record: bool = True, **overrides) -> SimResult:
+    """Simulate one squat jump: config (Config or TOML path), six switch times in s (None = config's)."""
+    if not isinstance(config, Config):
+        config = load_config(config)
+    if overrides:
+        config = with_overrides(config, resolve_overrides(overrides))
+    return Simulator(config).run(switch_times, record=record)

@@ -1,0 +1,53 @@
+"""The CE seam: a registry from `model.muscle` to the CE model's kernel and state layout.
+
+A CE model is one module with `rhs` and `advance` (compiled with layout.RHS_SIG / ADVANCE_SIG),
+and a `setup(config, arrays, init) -> CESetup` that builds its parameter array `cp`, its initial
+ODE states (appended to y after layout.N_SHARED) and its between-step state z. Adding a CE model
+is that module plus one line in CE_MODELS. Skeleton, activation, SEE/PEE, stimulation and heel
+functions are shared (simulate.body); the integrators never branch on the CE model.
+"""
+from __future__ import annotations
+
+from typing import Callable, NamedTuple
+
+import numpy as np
+
+
+class CESetup(NamedTuple):
+    """What a CE model adds to a simulation: parameters, initial ODE states, between-step state."""
+
+    cp: np.ndarray                 # float64 CE parameters
+    y_ce: np.ndarray               # initial CE ODE states (appended to the shared 20)
+    z: np.ndarray                  # initial between-step state (advanced exactly after each step)
+    extra_columns: tuple = ()      # (name, w offset) pairs: per-muscle trajectory columns name_<m>
+
+
+class CEModel(NamedTuple):
+    """A registered CE model."""
+
+    name: str
+    rhs: Callable
+    advance: Callable
+    setup: Callable                # (config, arrays, init) -> CESetup
+    summarize: Callable | None = None  # (y_stop, z_stop, setup) -> dict of extra result fields
+
+
+def _hill_setup(config, arrays, init):
+    """Hill CE: the state is lcerel, no parameters beyond mp, nothing between steps."""
+    return CESetup(np.zeros(0), np.asarray(init.lcerel, float).copy(), np.zeros(0))
+
+
+def _hill():
+    from . import ce_hill
+    return CEModel("hill", ce_hill.rhs, ce_hill.advance, _hill_setup)
+
+
+# name -> factory (imported lazily, so a config can be validated without compiling kernels)
+CE_MODELS: dict[str, Callable[[], CEModel]] = {
+    "hill": _hill,
+}
+
+
+def get_ce_model(name: str) -> CEModel:
+    """The registered CE model of that name."""
+    return CE_MODELS[name]()

@@ -1,0 +1,37 @@
+"""Shared fixtures: the shipped configs and a cache of compiled simulators."""
+from pathlib import Path
+
+import pytest
+
+from jumpopt.config import load_config, with_overrides
+from jumpopt.simulate import Simulator
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIGS = ROOT / "configs"
+
+
+@pytest.fixture(scope="session")
+def hill_config():
+    """configs/hill.toml."""
+    return load_config(CONFIGS / "hill.toml")
+
+
+@pytest.fixture(scope="session")
+def wong_config():
+    """configs/wong2016.toml."""
+    return load_config(CONFIGS / "wong2016.toml")
+
+
+@pytest.fixture(scope="session")
+def make_sim():
+    """Simulator factory with overrides, cached per (config, overrides)."""
+    cache = {}
+
+    def make(config, **overrides):
+        key = (id(config), tuple(sorted(overrides.items())))
+        if key not in cache:
+            cfg = with_overrides(config, {k.replace("__", "."): v for k, v in overrides.items()}) if overrides else config
+            cache[key] = Simulator(cfg)
+        return cache[key]
+
+    return make
