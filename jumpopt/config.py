@@ -175,6 +175,34 @@ class IntegratorConfig:
 
 
 @dataclass(frozen=True)
+class HuxleyConfig:
+    """Two-state Huxley cross-bridge CE (crossbridge.md Part A): rates, scaling and the bin grid."""
+
+    f1: float = 943.0                 # 1/s, attachment rate on [0, 1] h
+    g1: float = 0.0                   # 1/s, detachment rate on [0, 1] h
+    g2: float = 3023.0                # 1/s, detachment for x < 0: g2 (1 + x^2)
+    g3: float = 1382.0                # 1/s, detachment for x > 1: g3 (1 + (x - 1)^2)
+    eps: float = 0.05                 # h, half-width of the C1 smoothing at x = 0 and x = 1
+    sf: float = 130.0                 # h per lce_opt: s/(2h), s = 2.6 um, h = 10 nm
+    dx: float = 0.01                  # h, bin width
+    prune: float = 1e-20              # bins outside the support with n below prune * max n are set to 0
+    snapshot_muscle: str = "vas"      # muscle whose n(x) is stored beside the trajectory
+    snapshot_every: int = 0           # steps between n(x) snapshots (0: none)
+
+    def validate(self, p: str) -> None:
+        """Check ranges."""
+        for name in ("f1", "g2", "g3", "sf", "dx"):
+            _positive(f"{p}.{name}", getattr(self, name))
+        for name in ("g1", "eps", "prune"):
+            _positive(f"{p}.{name}", getattr(self, name), strict=False)
+        if self.eps >= 0.5:
+            raise ConfigError(f"{p}.eps: expected a number below 0.5 h, got {self.eps!r}")
+        _choice(f"{p}.snapshot_muscle", self.snapshot_muscle, MUSCLES)
+        if self.snapshot_every < 0:
+            raise ConfigError(f"{p}.snapshot_every: expected a non-negative integer, got {self.snapshot_every!r}")
+
+
+@dataclass(frozen=True)
 class Config:
     """A whole experiment: model, start, stimulation, integrator (and later GA and run sections)."""
 
@@ -185,6 +213,7 @@ class Config:
     initial_state: InitialStateConfig = field(default_factory=InitialStateConfig)
     stimulation: StimulationConfig = field(default_factory=StimulationConfig)
     integrator: IntegratorConfig = field(default_factory=IntegratorConfig)
+    huxley: HuxleyConfig = field(default_factory=HuxleyConfig)
     base_dir: str = field(default=".", metadata={"internal": True})  # folder the config came from
 
     def validate(self, p: str = "") -> None:

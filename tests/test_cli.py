@@ -1,0 +1,56 @@
+"""The command line: JSON output of `simulate`, one-line errors with exit code 2."""
+import json
+import subprocess
+import sys
+
+import pandas as pd
+import pytest
+
+from conftest import CONFIGS
+
+
+def run(*args):
+    """Run the CLI in a subprocess."""
+    return subprocess.run([sys.executable, "-m", "jumpopt.cli", *args], capture_output=True, text=True)
+
+
+def test_simulate_json_prints_the_result(tmp_path):
+    """`jumpopt simulate configs/hill.toml --json` prints the scalar result fields under their names."""
+    out = tmp_path / "traj.parquet"
+    p = run("simulate", str(CONFIGS / "hill.toml"), "--json", "--out", str(out))
+    assert p.returncode == 0, p.stderr
+    data = json.loads(p.stdout)
+    for key in ("height", "height_above_standing", "takeoff_time", "pushoff_from_switch", "pushoff_from_motion",
+                "ce_work", "status"):
+        assert key in data
+    assert data["status"] == "ok" and 1.4 < data["height"] < 1.6
+    assert data["height_above_standing"] == pytest.approx(data["height"] - 1.0808, abs=1e-4)
+    traj = pd.read_parquet(out)
+    assert traj["t"].iloc[-1] == pytest.approx(data["takeoff_time"])
+    assert list(traj.columns[:9]) == ["t", "phi1", "phi2", "phi3", "phi4", "phid1", "phid2", "phid3", "phid4"]
+    for col in ("lcerel_sol", "vcerel_ham", "gamma_vas", "stim_rec", "q_glu", "fse_gas", "fce_vas", "fpe_sol",
+                "lmtc_ham", "moment_ank", "moment_kne", "moment_hip", "moment_heel", "com_x", "com_y", "com_vy",
+                "grf_x", "grf_y"):
+        assert col in traj.columns
+
+
+def test_switch_times_option_changes_the_jump():
+    """--switch-times is used (a later vasti switch gives another height) and --integrator heun works."""
+    a = json.loads(run("simulate", str(CONFIGS / "hill.toml"), "--json").stdout)
+    b = json.loads(run("simulate", str(CONFIGS / "hill.toml"), "--json", "--switch-times",
+                       "0.0556,0.05,0.05,0.0285,0.0,0.0184").stdout)
+    assert b["switch_times"][2] == 0.05 and abs(a["height"] - b["height"]) > 1e-3
+
+
+@pytest.mark.parametrize("args,needle", [
+    (("simulate", "missing.toml"), "missing.toml: config file not found"),
+    (("simulate", str(CONFIGS / "hill.toml"), "--switch-times", "1,2"), "--switch-times: expected 6"),
+    (("simulate", str(CONFIGS / "hill.toml"), "--dt", "abc"), "invalid float value"),
+    (("simulate", str(CONFIGS / "hill.toml"), "--dt", "-1"), "integrator.dt: expected a positive number"),
+])
+def test_errors_are_one_line_exit_2(args, needle):
+    """Bad input: one line on stderr naming the problem, exit code 2, no traceback."""
+    p = run(*args)
+    assert p.returncode == 2
+    assert needle in p.stderr
+    assert "Traceback" not in p.stderr and len(p.stderr.strip().splitlines()) == 1

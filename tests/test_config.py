@@ -1,0 +1,82 @@
+"""The config schema: strict loading with one-line errors, overrides, the resolved copy and its hash."""
+import pytest
+
+from jumpopt.config import (config_hash, from_dict, load_config, loads_resolved, parse_value, resolved_toml,
+                            to_dict, with_overrides)
+from jumpopt.errors import ConfigError
+
+from conftest import CONFIGS
+
+
+@pytest.mark.parametrize("data,needle", [
+    ({"model": {"musle": "hill"}}, "model.musle: unknown key"),
+    ({"integrator": {"dt": "fast"}}, "integrator.dt: expected a number"),
+    ({"integrator": {"dt": -1e-5}}, "integrator.dt: expected a positive number"),
+    ({"integrator": {"method": "euler"}}, "integrator.method: expected one of"),
+    ({"model": {"pee": 1}}, "model.pee: expected true or false"),
+    ({"stimulation": {"switch_times": [0.1, 0.2]}}, "stimulation.switch_times: expected 6 values"),
+    ({"stimulation": {"switch_times": [0.1, 0.2, "a", 0, 0, 0]}}, "stimulation.switch_times[2]: expected a number"),
+    ({"initial_state": {"mode": "explicit", "phi": [1, 2, 3, 4]}}, "initial_state.lcerel: required"),
+    ({"model": {"parameter_set": "C"}}, "model.parameter_set: expected 'A', 'B' or an existing file"),
+    ({"activation": {"tau_act": 0}}, "activation.tau_act: expected a positive number"),
+    ({"integrator": {"lcerel_min": 1.2}}, "lcerel_min"),
+    ({"model": "hill"}, "model: expected a [model] table"),
+])
+def test_bad_configs_name_the_field(data, needle):
+    """Each malformed config raises one line that names the key."""
+    with pytest.raises(ConfigError) as err:
+        from_dict(data)
+    message = str(err.value)
+    assert needle in message and "\n" not in message
+
+
+def test_missing_and_invalid_files(tmp_path):
+    """A missing file and invalid TOML name the file."""
+    with pytest.raises(ConfigError, match="nope.toml: config file not found"):
+        load_config(tmp_path / "nope.toml")
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[model\n")
+    with pytest.raises(ConfigError, match="bad.toml: not valid TOML"):
+        load_config(bad)
+
+
+def test_defaults_and_types(hill_config):
+    """Lists become tuples, defaults fill in, the shipped config is the 2019 variant."""
+    assert hill_config.stimulation.switch_times == (0.0556, 0.05, 0.0, 0.0285, 0.0, 0.0184)
+    assert hill_config.model.force_length == "quartic" and hill_config.integrator.method == "adaptive"
+    assert from_dict({}).activation.tau_deact == 0.1
+
+
+def test_resolved_copy_round_trips_and_hash_is_stable(hill_config, wong_config):
+    """The resolved TOML reads back to an equal config with the same hash; any change changes the hash."""
+    for cfg in (hill_config, wong_config):
+        again = loads_resolved(resolved_toml(cfg), base_dir=cfg.base_dir)
+        assert to_dict(again) == to_dict(cfg)
+        assert config_hash(again) == config_hash(cfg)
+    changed = with_overrides(hill_config, {"activation.tau_act": 0.081})
+    assert config_hash(changed) != config_hash(hill_config)
+    assert len(config_hash(hill_config)) == 16
+
+
+def test_overrides(hill_config):
+    """Dotted overrides replace one field and are validated; None restores the default."""
+    cfg = with_overrides(hill_config, {"integrator.dt": 2e-6, "integrator.method": "heun"})
+    assert cfg.integrator.dt == 2e-6 and cfg.integrator.method == "heun"
+    assert with_overrides(cfg, {"integrator.dt": None}).integrator.dt == 1e-5
+    with pytest.raises(ConfigError, match="integrator.dt: expected a number"):
+        with_overrides(hill_config, {"integrator.dt": "x"})
+    with pytest.raises(ConfigError, match="unknown section 'integ'"):
+        with_overrides(hill_config, {"integ.dt": 1e-5})
+    assert parse_value("1e-5") == 1e-5 and parse_value("heun") == "heun" and parse_value("[1, 2]") == [1, 2]
+    assert parse_value("true") is True
+
+
+def test_parameter_set_from_file(tmp_path):
+    """A parameter set can be a TOML file next to the config; its content enters the hash."""
+    src = (CONFIGS.parent / "jumpopt" / "data" / "set_a.toml").read_text()
+    (tmp_path / "mine.toml").write_text(src)
+    (tmp_path / "c.toml").write_text('[model]\nparameter_set = "mine.toml"\n')
+    cfg = load_config(tmp_path / "c.toml")
+    h1 = config_hash(cfg)
+    (tmp_path / "mine.toml").write_text(src.replace("fmax = [8000.0", "fmax = [8001.0"))
+    assert config_hash(cfg) != h1
