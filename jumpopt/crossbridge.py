@@ -41,6 +41,7 @@ import numba
 import numpy as np
 
 from jumpopt.model.huxley import HuxleyRates, rate_f, rate_g
+from jumpopt.model.huxley import bin_rate as _bin_rate
 
 __all__ = [
     "steady_fv",
@@ -389,3 +390,59 @@ def plot_fv(fit: FitResult, path):
     fig.savefig(path, dpi=150)
     plt.close(fig)
     return path
+
+
+# ---------------------------------------------------------------------------------------------
+# time simulation of one CE under a prescribed constant velocity (test harness of the bin scheme)
+
+
+@numba.njit(cache=True)
+def _constant_velocity(u, x0, n0, a, f1, g1, g2, g3, eps, dt, n_steps, prune):
+    """Heun on bins moving at u (h/s) with pruning of negligible bins outside the support; sum x n per step."""
+    nb = x0.size
+    n = n0.copy()
+    k1 = np.zeros(nb)
+    k2 = np.zeros(nb)
+    ny = np.zeros(nb)
+    out = np.empty(n_steps + 1)
+    out[0] = np.sum(x0 * n)
+    for s in range(n_steps):
+        sh0 = u * s * dt
+        sh1 = u * (s + 1) * dt
+        for i in range(nb):
+            k1[i], _ = _bin_rate(n[i], x0[i] + sh0, a, f1, g1, g2, g3, eps)
+            ny[i] = n[i] + dt * k1[i]
+        acc = 0.0
+        nmax = 0.0
+        for i in range(nb):
+            k2[i], _ = _bin_rate(ny[i], x0[i] + sh1, a, f1, g1, g2, g3, eps)
+            n[i] = n[i] + 0.5 * dt * (k1[i] + k2[i])
+            nmax = max(nmax, abs(n[i]))
+        for i in range(nb):
+            x = x0[i] + sh1
+            if (x < -eps or x > 1.0 + eps) and abs(n[i]) < prune * nmax:
+                n[i] = 0.0
+            acc += x * n[i]
+        out[s + 1] = acc
+    return out
+
+
+def constant_velocity_force(v, duration=0.05, rates: HuxleyRates = HuxleyRates(), dx=0.01, dt=1e-5,
+                            prune=1e-20):
+    """F/F0 over time of one CE at constant velocity v (lce_opt/s) from isometric rest, a = 1 (f_L = q = 1).
+
+    The same bins, rates, Heun step and pruning as the reference kernel (crossbridge.md A.2, A.9):
+    the test of the time-dependent scheme against `steady_fv` (A.10). Returns (t, F/F0).
+    """
+    from .model.huxley import n_iso_vec
+    u = rates.sf * v
+    travel = abs(u) * duration
+    lo, hi = -rates.eps - 1.0, 1.0 + rates.eps + 1.0
+    lo, hi = (lo - travel, hi) if u > 0 else (lo, hi + travel)
+    x0 = np.arange(np.floor(lo / dx), np.ceil(hi / dx) + 1) * dx
+    n0 = n_iso_vec(x0, rates)
+    iso = float(np.sum(x0 * n0))
+    n_steps = int(round(duration / dt))
+    series = _constant_velocity(u, x0, n0, 1.0, rates.f1, rates.g1, rates.g2, rates.g3, rates.eps, dt, n_steps,
+                                prune)
+    return np.arange(n_steps + 1) * dt, series / iso

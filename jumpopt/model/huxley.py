@@ -184,3 +184,33 @@ def n_iso_vec(x, p: HuxleyRates = HuxleyRates()):
     xa = np.asarray(x, dtype=np.float64)
     out = _n_iso_arr(xa.ravel(), float(p.f1), float(p.g1), float(p.g2), float(p.g3), float(p.eps))
     return out.reshape(xa.shape)
+
+
+# --------------------------------------------------------------------------------------------
+# bins, force and velocity of the distribution (crossbridge.md A.2, A.5, A.6)
+
+
+@numba.njit(cache=True)
+def bin_rate(n, x, a, f1, g1, g2, g3, eps):
+    """dn/dt = a f(x) - (f(x) + g(x)) n of one bin moving with the filaments, and g(x) (A.2)."""
+    f = rate_f(x, f1, eps)
+    g = rate_g(x, g1, g2, g3, eps)
+    return a * f - (f + g) * n, g
+
+
+def bin_grid(lcerel0, lcerel_min, lcerel_max, sf, dx, eps, margin=1.0):
+    """Offsets x0 (h) of bins covering every x that the attachment region can reach for lcerel in (min, max) (A.9).
+
+    A bin at offset x0 sits at x = x0 + sf (lcerel - lcerel0); the grid is aligned to multiples of dx
+    and extended by `margin` h on both sides.
+    """
+    lo = -eps - sf * (lcerel_max - lcerel0) - margin
+    hi = 1.0 + eps + sf * (lcerel0 - lcerel_min) + margin
+    i0 = int(np.floor(lo / dx))
+    i1 = int(np.ceil(hi / dx))
+    return np.arange(i0, i1 + 1) * dx
+
+
+def force_normaliser(x0, f1, g1, g2, g3, eps):
+    """sum_i x0_i n_iso(x0_i): with k_f = Fmax / this, F_CE = q f_L Fmax exactly at isometric rest (A.5)."""
+    return float(np.sum(x0 * n_iso_vec(x0, HuxleyRates(f1, g1, g2, g3, eps))))

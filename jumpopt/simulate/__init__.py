@@ -7,6 +7,8 @@ is the one-call form.
 """
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from ..config import Config, load_config, with_overrides
@@ -50,6 +52,7 @@ class Simulator:
         self.iopts[I.IO_SWITCH_MODE] = 1 if (ic.switch_mode == "breakpoint" or ic.method == "adaptive") else 0
         self.iopts[I.IO_TAKEOFF] = int(ic.takeoff_detection)
         self.iopts[I.IO_MAX_STEPS] = ic.max_steps
+        self.iopts[I.IO_SNAP_EVERY] = self.setup.snap_every
         self.record_dt = ic.record_dt
         if ic.method == "heun" and ic.record_dt > 0:
             self.record_dt = max(1, round(ic.record_dt / ic.dt)) * ic.dt   # rows land on steps
@@ -86,9 +89,19 @@ class Simulator:
         y_out = np.empty_like(self.y0)
         z_out = np.empty_like(self.setup.z)
         info = np.zeros(I.N_INFO)
+        n_snap = 0
+        if record and self.setup.snap_every > 0:
+            steps = t_max / (self.config.integrator.dt if self.config.integrator.method == "heun" else 1e-4)
+            n_snap = int(steps / self.setup.snap_every) + 2
+        self.iopts[I.IO_MAX_SNAP] = n_snap
+        snap = np.zeros((max(n_snap, 1), 1 + self.setup.snap_idx.size))
         self._kernel(self.ce.rhs, self.ce.advance, self.y0, self.setup.z, T, self.init.stim0, self.arrays.sp, mp,
-                     self.setup.cp, self.arrays.ip, self._options(t_max, record), self.iopts, y_out, z_out, rec, info)
-        return self._result(T, info, y_out, z_out, rec if record else None)
+                     self.setup.cp, self.arrays.ip, self._options(t_max, record), self.iopts, y_out, z_out, rec, info,
+                     self.setup.snap_idx, snap)
+        result = self._result(T, info, y_out, z_out, rec if record else None)
+        if n_snap and self.ce.snapshots is not None:
+            result = dataclasses.replace(result, snapshots=self.ce.snapshots(snap[:int(info[I.I_N_SNAP])], self.setup))
+        return result
 
     def _result(self, T, info, y, z, rec) -> SimResult:
         """Assemble the SimResult from the kernel's outputs (model.md §8.2-8.5)."""

@@ -28,17 +28,17 @@ from .layout import (ADVANCE_TYPE, IV, M2, N_SHARED, NW, RHS_TYPE, ST_LCEREL_OUT
 # option vectors
 O_DT, O_T_MAX, O_RECORD_DT, O_LCEREL_MIN, O_LCEREL_MAX, O_MOTION, O_RTOL, O_ATOL, O_H_MIN, O_H0, O_G = range(11)
 N_OPTS = 11
-IO_SWITCH_MODE, IO_TAKEOFF, IO_MAX_STEPS, IO_MAX_REC = range(4)
-N_IOPTS = 4
+IO_SWITCH_MODE, IO_TAKEOFF, IO_MAX_STEPS, IO_MAX_REC, IO_SNAP_EVERY, IO_MAX_SNAP = range(6)
+N_IOPTS = 6
 # info vector (output)
 (I_STATUS, I_T_STOP, I_N_STEPS, I_N_REJECTED, I_N_RHS, I_T_MOTION, I_Y_LAST, I_N_REC, I_TAKEOFF,
- I_COMY, I_COMVY) = range(11)
-N_INFO = 11
+ I_COMY, I_COMVY, I_N_SNAP) = range(12)
+N_INFO = 12
 REC_COLS = 1 + N_SHARED + NW
 
 EV_NONE, EV_TAKEOFF, EV_GUARD = 0, 1, 2
 
-INTEGRATOR_SIG = types.int64(RHS_TYPE, ADVANCE_TYPE, V, V, V, V, V, M2, V, IV, V, IV, V, V, M2, V)
+INTEGRATOR_SIG = types.int64(RHS_TYPE, ADVANCE_TYPE, V, V, V, V, V, M2, V, IV, V, IV, V, V, M2, V, IV, M2)
 
 
 @njit(cache=True)
@@ -83,6 +83,14 @@ def record_row(rec, k, t, y, w):
 
 
 @njit(cache=True)
+def take_snapshot(snap, k, t, y, snap_idx):
+    """Store t and the selected states y[snap_idx] in row k of the snapshot buffer."""
+    snap[k, 0] = t
+    for j in range(snap_idx.size):
+        snap[k, 1 + j] = y[snap_idx[j]]
+
+
+@njit(cache=True)
 def track_motion(t0, v0, t1, v1, thr, t_motion):
     """Onset of upward COM motion: the last upward crossing of vy = thr (linear in the step), -1 after a fall below."""
     if v1 <= thr:
@@ -99,7 +107,7 @@ def grid_time(n, inv_dt, dt):
 
 
 @njit(INTEGRATOR_SIG, cache=True)
-def heun(rhs, advance, y0, z0, t_switch, stim0, sp, mp, cp, ip, opts, iopts, y_out, z_out, rec, info):
+def heun(rhs, advance, y0, z0, t_switch, stim0, sp, mp, cp, ip, opts, iopts, y_out, z_out, rec, info, snap_idx, snap):
     """Integrate with Heun's method (see module docstring); returns the status code."""
     dt, t_max = opts[O_DT], opts[O_T_MAX]
     nd = 1.0 / dt
@@ -132,6 +140,12 @@ def heun(rhs, advance, y0, z0, t_switch, stim0, sp, mp, cp, ip, opts, iopts, y_o
     if rec_dt > 0.0 and max_rec > 0:
         record_row(rec, 0, 0.0, y, w0)
         n_rec = 1
+    snap_every, max_snap = iopts[IO_SNAP_EVERY], iopts[IO_MAX_SNAP]
+    n_snap = 0
+    if snap_every > 0 and max_snap > 0:
+        take_snapshot(snap, 0, 0.0, y, snap_idx)
+        n_snap = 1
+    n_taken = 0
     t_motion = -1.0
     status = ST_OK
     event = EV_NONE
@@ -148,20 +162,25 @@ def heun(rhs, advance, y0, z0, t_switch, stim0, sp, mp, cp, ip, opts, iopts, y_o
                 if t < t_switch[m] < t_next:
                     t_next = t_switch[m]
                     on_grid = False
+        if t_next > t_max:
+            t_next = t_max
+            on_grid = False
         h = t_next - t
         if not breakpoint_mode:
             stims_stage(t_next, t_switch, stim0, stim)
         for i in range(ny):
             y1[i] = y[i] + h * k1[i]
         rhs(t_next, y1, z, stim, sp, mp, cp, ip, k2, w1)
+        bad = 0.0
         for i in range(ny):
             y1[i] = y[i] + 0.5 * h * (k1[i] + k2[i])
+            bad += 0.0 * y1[i]          # NaN as soon as any entry is NaN or inf
         # derivative at the new point, with the STIM of the next step's first stage
         if breakpoint_mode:
             stims_from_step_start(t_next, t_switch, stim0, stim)
         rhs(t_next, y1, z, stim, sp, mp, cp, ip, k2, w1)
         n_rhs += 2
-        if not (all_finite(y1) and all_finite(w1)):
+        if not (bad == 0.0 and all_finite(w1)):
             status = ST_NON_FINITE
             t_stop = t
             break
@@ -195,10 +214,14 @@ def heun(rhs, advance, y0, z0, t_switch, stim0, sp, mp, cp, ip, opts, iopts, y_o
             break
         if on_grid:
             n += 1
+        n_taken += 1
         t = t_next
-        y[:] = y1
+        y, y1 = y1, y          # swap buffers instead of copying (the CE states can be 10^5 long)
         w0[:] = w1
-        k1[:] = k2
+        k1, k2 = k2, k1
+        if snap_every > 0 and n_snap < max_snap and n_taken % snap_every == 0:
+            take_snapshot(snap, n_snap, t, y, snap_idx)
+            n_snap += 1
         if rec_dt > 0.0 and n_rec < max_rec and t >= n_rec * rec_dt - 1e-12 * rec_dt:
             record_row(rec, n_rec, t, y, w0)
             n_rec += 1
@@ -222,6 +245,7 @@ def heun(rhs, advance, y0, z0, t_switch, stim0, sp, mp, cp, ip, opts, iopts, y_o
     info[I_TAKEOFF] = 1.0 if event == EV_TAKEOFF else 0.0
     info[I_COMY] = w0[W_COMY]
     info[I_COMVY] = w0[W_COMVY]
+    info[I_N_SNAP] = n_snap
     return status
 
 
@@ -295,7 +319,7 @@ def locate_event(kind, rhs, t0, h, g0, g1, cont, z, stim, sp, mp, cp, ip, ytmp, 
 
 
 @njit(INTEGRATOR_SIG, cache=True)
-def dopri5(rhs, advance, y0, z0, t_switch, stim0, sp, mp, cp, ip, opts, iopts, y_out, z_out, rec, info):
+def dopri5(rhs, advance, y0, z0, t_switch, stim0, sp, mp, cp, ip, opts, iopts, y_out, z_out, rec, info, snap_idx, snap):
     """Integrate with adaptive Dormand-Prince 5(4) (see module docstring); returns the status code."""
     t_max, rtol, atol = opts[O_T_MAX], opts[O_RTOL], opts[O_ATOL]
     lo, hi = opts[O_LCEREL_MIN], opts[O_LCEREL_MAX]
@@ -320,6 +344,11 @@ def dopri5(rhs, advance, y0, z0, t_switch, stim0, sp, mp, cp, ip, opts, iopts, y
     if rec_dt > 0.0 and max_rec > 0:
         record_row(rec, 0, 0.0, y, w0)
         n_rec = 1
+    snap_every, max_snap = iopts[IO_SNAP_EVERY], iopts[IO_MAX_SNAP]
+    n_snap = 0
+    if snap_every > 0 and max_snap > 0:
+        take_snapshot(snap, 0, 0.0, y, snap_idx)
+        n_snap = 1
     h = opts[O_H0]
     n_acc = 0
     n_rej = 0
@@ -421,6 +450,9 @@ def dopri5(rhs, advance, y0, z0, t_switch, stim0, sp, mp, cp, ip, opts, iopts, y
         t = t1
         y[:] = y1
         w0[:] = w1
+        if snap_every > 0 and n_snap < max_snap and n_acc % snap_every == 0:
+            take_snapshot(snap, n_snap, t, y, snap_idx)
+            n_snap += 1
         if at_limit:
             # a switch time (or t_max): new STIM, derivative recomputed (no FSAL across a switch)
             if t >= t_max - 1e-14:
@@ -449,4 +481,5 @@ def dopri5(rhs, advance, y0, z0, t_switch, stim0, sp, mp, cp, ip, opts, iopts, y
     info[I_TAKEOFF] = 1.0 if event == EV_TAKEOFF else 0.0
     info[I_COMY] = w0[W_COMY]
     info[I_COMVY] = w0[W_COMVY]
+    info[I_N_SNAP] = n_snap
     return status

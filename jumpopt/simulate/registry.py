@@ -20,6 +20,8 @@ class CESetup(NamedTuple):
     y_ce: np.ndarray               # initial CE ODE states (appended to the shared 20)
     z: np.ndarray                  # initial between-step state (advanced exactly after each step)
     extra_columns: tuple = ()      # (name, w offset) pairs: per-muscle trajectory columns name_<m>
+    snap_idx: np.ndarray = np.zeros(0, dtype=np.int64)  # ODE states copied every snap_every steps
+    snap_every: int = 0
 
 
 class CEModel(NamedTuple):
@@ -30,6 +32,7 @@ class CEModel(NamedTuple):
     advance: Callable
     setup: Callable                # (config, arrays, init) -> CESetup
     summarize: Callable | None = None  # (y_stop, z_stop, setup) -> dict of extra result fields
+    snapshots: Callable | None = None  # (raw rows [t, y[snap_idx]...], setup) -> DataFrame
 
 
 def _hill_setup(config, arrays, init):
@@ -42,9 +45,16 @@ def _hill():
     return CEModel("hill", ce_hill.rhs, ce_hill.advance, _hill_setup)
 
 
+def _huxley():
+    from . import ce_huxley
+    return CEModel("huxley", ce_huxley.rhs, ce_huxley.advance, ce_huxley.setup, ce_huxley.summarize,
+                   ce_huxley.snapshots)
+
+
 # name -> factory (imported lazily, so a config can be validated without compiling kernels)
 CE_MODELS: dict[str, Callable[[], CEModel]] = {
     "hill": _hill,
+    "huxley": _huxley,
 }
 
 

@@ -54,6 +54,7 @@ class SimResult:
     switch_times: tuple
     extras: dict = field(default_factory=dict)
     trajectory: pd.DataFrame | None = field(default=None, repr=False)
+    snapshots: pd.DataFrame | None = field(default=None, repr=False)   # CE distribution snapshots, if any
 
     @property
     def ok(self) -> bool:

@@ -1,0 +1,201 @@
+"""The reference Huxley-type CE kernel: bins moving with the filaments, everything integrated together.
+
+Model: the two-state Huxley CE of Lemaire et al. (2016) as used by van Soest, Casius & Lemaire
+(2019), crossbridge.md Part A. Each muscle carries the quasi-state lce (m), the integral of the
+detachment flux, and n_i for bins at fixed offsets x0_i (units of h) that move with the filaments:
+x_i = x0_i + sf (lcerel - lcerel0) (A.2, Lagrangian form), so dn_i/dt = a f(x_i) - (f + g) n_i with
+a = q f_L(lcerel) (A.4). F_CE = k_f sum x_i n_i with k_f = Fmax / sum x0_i n_iso(x0_i) (A.5). The
+CE velocity follows from dF_SE/dt = dF_CE/dt + dF_PE/dt (A.6):
+
+    lce' = (k_SE L_MTC' - k_f sum x_i n_i') / (k_f (sf/lce_opt) sum n_i + k_SE + k_PE)
+
+with n_i' the kinetics at the current x_i. Force-free rule (no attached bridges, both springs
+slack, the denominator 0): the CE follows the MTC (lce' = L_MTC'), keeping the slack SEE length.
+
+Only bins inside the support of f or with n != 0 are evaluated (A.9); after each accepted step
+`advance` sets n = 0 for bins outside the support below `prune` times the muscle's largest n (the
+stability trap of A.9: far bins with tiny n would grow under Heun) and stores the range of non-zero
+bins in z. A run whose attachment region reaches the end of its grid stops with grid_exhausted.
+The grid covers every bond length the attachment region can reach for lcerel within the guards.
+"""
+import math
+
+import numpy as np
+import pandas as pd
+from numba import njit
+
+from ..config import MUSCLES
+from ..model import params as P
+from ..model.hill import force_length
+from ..model.huxley import bin_grid, bin_rate, force_normaliser, n_iso_vec, HuxleyRates
+from ..model.tendon import spring_force, spring_stiffness
+from .body import activation_rates, active_state, muscle_geometry, skeleton_rates
+from .layout import (ADVANCE_SIG, N_SHARED, RHS_SIG, ST_GRID_EXHAUSTED, ST_OK, W_EXTRA, W_FCE, W_FPE, W_FSE,
+                     W_LCEREL, W_VCEREL, Y_WORK)
+from .registry import CESetup
+
+# cp layout: rates and grid, then one block per muscle
+CP_F1, CP_G1, CP_G2, CP_G3, CP_EPS, CP_SF, CP_DX, CP_PRUNE = range(8)
+CP_MUS, MB = 8, 7
+M_YOFF, M_NBINS, M_X0, M_KF, M_ISO, M_LCEREL0, M_LCEOPT = range(MB)
+# per-muscle y block: [lce (m), integral of the detachment rate, n_0 .. n_(N-1)]
+B_LCE, B_DETACH, B_BINS = 0, 1, 2
+W_DETACH, W_BALANCE = W_EXTRA, W_EXTRA + 6
+
+
+@njit(cache=True)
+def support_range(shift, x0_start, dx, eps, nbins):
+    """Index range (lo, hi) of the bins whose current x = x0 + shift lies in the support [-eps, 1 + eps] of f."""
+    lo = int(math.floor((-eps - shift - x0_start) / dx))
+    hi = int(math.ceil((1.0 + eps - shift - x0_start) / dx))
+    return lo, hi
+
+
+@njit(RHS_SIG, cache=True)
+def rhs(t, y, z, stim, sp, mp, cp, ip, dy, w):
+    """Derivative of the Huxley-model state: skeleton, gamma, CE work, and per muscle lce, detachment, bins."""
+    lmtc, vmtc, r = muscle_geometry(y, mp)
+    lcerel = np.empty(6)
+    for m in range(6):
+        lcerel[m] = y[int(cp[CP_MUS + MB * m + M_YOFF]) + B_LCE] / mp[m, P.MP_LCEOPT]
+    q = active_state(y, lcerel, mp, ip, w)
+    f1, g1, g2, g3, eps, sf, dx = cp[CP_F1], cp[CP_G1], cp[CP_G2], cp[CP_G3], cp[CP_EPS], cp[CP_SF], cp[CP_DX]
+    fse = np.empty(6)
+    for m in range(6):
+        base = CP_MUS + MB * m
+        off, nb = int(cp[base + M_YOFF]), int(cp[base + M_NBINS])
+        x0s, kf = cp[base + M_X0], cp[base + M_KF]
+        lce_opt = mp[m, P.MP_LCEOPT]
+        lce = y[off + B_LCE]
+        shift = sf * (lcerel[m] - cp[base + M_LCEREL0])
+        a = q[m] * force_length(lcerel[m], mp[m, P.MP_WIDTH], ip[P.IP_FL], mp[m, P.MP_FL_FLOOR])
+        n = y[off + B_BINS:off + B_BINS + nb]
+        dn = dy[off + B_BINS:off + B_BINS + nb]
+        dn[:] = 0.0
+        s_lo, s_hi = support_range(shift, x0s, dx, eps, nb)
+        lo = max(0, min(s_lo, int(z[2 * m])))
+        hi = min(nb - 1, max(s_hi, int(z[2 * m + 1])))
+        sum_n = 0.0
+        sum_xn = 0.0
+        sum_xdn = 0.0
+        sum_gn = 0.0
+        for i in range(lo, hi + 1):
+            x = x0s + i * dx + shift
+            rate, g = bin_rate(n[i], x, a, f1, g1, g2, g3, eps)
+            dn[i] = rate
+            sum_n += n[i]
+            sum_xn += x * n[i]
+            sum_xdn += x * rate
+            sum_gn += g * n[i]
+        fce = kf * sum_xn
+        lse = lmtc[m] - lce
+        fse[m] = spring_force(lse, mp[m, P.MP_LSE0], mp[m, P.MP_KSE])
+        kse = spring_stiffness(lse, mp[m, P.MP_LSE0], mp[m, P.MP_KSE])
+        fpe = 0.0
+        kpe = 0.0
+        if ip[P.IP_PEE] == 1:
+            fpe = spring_force(lce, mp[m, P.MP_LPE0], mp[m, P.MP_KPE])
+            kpe = spring_stiffness(lce, mp[m, P.MP_LPE0], mp[m, P.MP_KPE])
+        den = kf * (sf / lce_opt) * sum_n + kse + kpe
+        lcedot = (kse * vmtc[m] - kf * sum_xdn) / den if den > 0.0 else vmtc[m]
+        dy[off + B_LCE] = lcedot
+        dy[off + B_DETACH] = sum_gn / cp[base + M_ISO]
+        dy[Y_WORK + m] = -fce * lcedot
+        w[W_LCEREL + m] = lcerel[m]
+        w[W_VCEREL + m] = lcedot / lce_opt
+        w[W_FSE + m] = fse[m]
+        w[W_FCE + m] = fce
+        w[W_FPE + m] = fpe
+        w[W_DETACH + m] = sum_gn / cp[base + M_ISO]
+        w[W_BALANCE + m] = fse[m] - fce - fpe
+    activation_rates(y, stim, mp, ip, dy, w)
+    skeleton_rates(y, fse, r, lmtc, sp, ip, dy, w)
+
+
+@njit(ADVANCE_SIG, cache=True)
+def advance(t0, y0, t1, y1, z, z_new, stim, sp, mp, cp, ip):
+    """After an accepted step: prune negligible bins outside the support (in y1) and store the non-zero ranges in z."""
+    sf, dx, eps, prune = cp[CP_SF], cp[CP_DX], cp[CP_EPS], cp[CP_PRUNE]
+    for m in range(6):
+        base = CP_MUS + MB * m
+        off, nb = int(cp[base + M_YOFF]), int(cp[base + M_NBINS])
+        x0s = cp[base + M_X0]
+        lcerel = y1[off + B_LCE] / mp[m, P.MP_LCEOPT]
+        shift = sf * (lcerel - cp[base + M_LCEREL0])
+        s_lo, s_hi = support_range(shift, x0s, dx, eps, nb)
+        if s_lo < 0 or s_hi > nb - 1:
+            return ST_GRID_EXHAUSTED
+        n = y1[off + B_BINS:off + B_BINS + nb]
+        lo = max(0, min(s_lo, int(z[2 * m])))
+        hi = min(nb - 1, max(s_hi, int(z[2 * m + 1])))
+        nmax = 0.0
+        for i in range(lo, hi + 1):
+            nmax = max(nmax, abs(n[i]))
+        threshold = prune * nmax
+        first = nb
+        last = -1
+        for i in range(lo, hi + 1):
+            if (i < s_lo or i > s_hi) and abs(n[i]) < threshold:
+                n[i] = 0.0
+            elif n[i] != 0.0:
+                first = min(first, i)
+                last = max(last, i)
+        if last < 0:
+            first, last = s_lo, s_hi
+        z_new[2 * m] = first
+        z_new[2 * m + 1] = last
+    return ST_OK
+
+
+def setup(config, arrays, init):
+    """Grid, normalisation and the isometric initial distribution n = q0 f_L(lcerel0) f/(f+g) (A.8, A.9)."""
+    hc, ic = config.huxley, config.integrator
+    mp, ip = arrays.mp, arrays.ip
+    rates = HuxleyRates(hc.f1, hc.g1, hc.g2, hc.g3, hc.eps, hc.sf)
+    cp = np.zeros(CP_MUS + MB * 6)
+    cp[[CP_F1, CP_G1, CP_G2, CP_G3, CP_EPS, CP_SF, CP_DX, CP_PRUNE]] = (
+        hc.f1, hc.g1, hc.g2, hc.g3, hc.eps, hc.sf, hc.dx, hc.prune)
+    blocks, z = [], np.zeros(12)
+    off = N_SHARED
+    for m in range(6):
+        lcerel0 = float(init.lcerel[m])
+        x0 = bin_grid(lcerel0, ic.lcerel_min, ic.lcerel_max, hc.sf, hc.dx, hc.eps)
+        iso = force_normaliser(x0, hc.f1, hc.g1, hc.g2, hc.g3, hc.eps)
+        fl = force_length(lcerel0, mp[m, P.MP_WIDTH], ip[P.IP_FL], mp[m, P.MP_FL_FLOOR])
+        n0 = init.q[m] * fl * n_iso_vec(x0, rates)
+        base = CP_MUS + MB * m
+        cp[base + M_YOFF], cp[base + M_NBINS], cp[base + M_X0] = off, x0.size, x0[0]
+        cp[base + M_KF], cp[base + M_ISO], cp[base + M_LCEREL0] = mp[m, P.MP_FMAX] / iso, iso, lcerel0
+        cp[base + M_LCEOPT] = mp[m, P.MP_LCEOPT]
+        nz = np.flatnonzero(n0)
+        z[2 * m], z[2 * m + 1] = nz[0], nz[-1]
+        blocks.append(np.concatenate([[lcerel0 * mp[m, P.MP_LCEOPT], 0.0], n0]))
+        off += 2 + x0.size
+    snap_m = MUSCLES.index(hc.snapshot_muscle)
+    snap_off = int(cp[CP_MUS + MB * snap_m + M_YOFF])
+    snap_idx = np.concatenate([[snap_off + B_LCE], snap_off + B_BINS + np.arange(int(cp[CP_MUS + MB * snap_m + M_NBINS]))])
+    return CESetup(cp, np.concatenate(blocks), z, extra_columns=(("detach", W_DETACH), ("balance", W_BALANCE)),
+                   snap_idx=snap_idx.astype(np.int64), snap_every=hc.snapshot_every)
+
+
+def summarize(y, z, ce_setup):
+    """detach_total: the integral of the normalised detachment rate per muscle from t = 0 to the stop."""
+    cp = ce_setup.cp
+    return {"detach_total": tuple(float(y[int(cp[CP_MUS + MB * m + M_YOFF]) + B_DETACH]) for m in range(6))}
+
+
+def snapshots(raw, ce_setup, x_range=(-2.0, 3.0)):
+    """n(x) snapshots of the chosen muscle as a long DataFrame (t in s, x in h, n) over x in [-2, 3] h."""
+    cp, idx = ce_setup.cp, ce_setup.snap_idx
+    m = next(k for k in range(6) if int(cp[CP_MUS + MB * k + M_YOFF]) + B_LCE == idx[0])
+    base = CP_MUS + MB * m
+    x0 = cp[base + M_X0] + cp[CP_DX] * np.arange(int(cp[base + M_NBINS]))
+    parts = []
+    for row in raw:
+        shift = cp[CP_SF] * (row[1] / cp[base + M_LCEOPT] - cp[base + M_LCEREL0])
+        x = x0 + shift
+        keep = (x >= x_range[0]) & (x <= x_range[1])
+        parts.append(pd.DataFrame({"t": row[0], "x": x[keep], "n": row[2:][keep]}))
+    frame = pd.concat(parts, ignore_index=True) if parts else pd.DataFrame(columns=["t", "x", "n"])
+    frame.attrs["muscle"] = MUSCLES[m]
+    return frame

@@ -1,0 +1,132 @@
+"""The reference Huxley CE in the jump (crossbridge.md Part A): rest, steady state, balance, stability."""
+import math
+import os
+from concurrent.futures import ProcessPoolExecutor
+
+import numpy as np
+import pytest
+
+from jumpopt.config import MUSCLES, load_config, with_overrides
+from jumpopt.crossbridge import constant_velocity_force, steady_fv
+from jumpopt.equilibrium import InitialState
+from jumpopt.model import params as P
+from jumpopt.model.hill import force_length
+from jumpopt.simulate import Simulator, ce_huxley
+from jumpopt.simulate import layout as L
+
+from conftest import CONFIGS
+
+FMAX = np.array([8000, 4000, 9000, 3000, 5000, 4000.0])
+
+
+@pytest.fixture(scope="module")
+def huxley_config():
+    """configs/huxley.toml."""
+    return load_config(CONFIGS / "huxley.toml")
+
+
+@pytest.fixture(scope="module")
+def p1_run(huxley_config):
+    """The reference Huxley jump of P1 with n(x) snapshots of the vasti every 2 ms."""
+    return Simulator(with_overrides(huxley_config, {"huxley.snapshot_every": 200})).run()
+
+
+def test_isometric_force_is_q_fl_fmax(huxley_config):
+    """F_CE of the A.8 distribution is q f_L(lcerel) Fmax exactly, for several q and lengths (A.5)."""
+    sim = Simulator(huxley_config)
+    for q, lcerel in ((0.05, 0.8), (0.4, 1.0), (1.0, 1.3), (0.7, 1.5)):
+        init = sim.init._replace(lcerel=np.full(6, lcerel), q=np.full(6, q))
+        setup = ce_huxley.setup(huxley_config, sim.arrays, init)
+        y = np.concatenate([sim.y0[:L.N_SHARED], setup.y_ce])
+        dy, w = np.zeros_like(y), np.zeros(L.NW)
+        ce_huxley.rhs(0.0, y, setup.z, sim.init.stim0.copy(), sim.arrays.sp, sim.mp, setup.cp, sim.arrays.ip, dy, w)
+        fl = force_length(lcerel, 0.56, 0, 1e-6)
+        np.testing.assert_allclose(w[L.W_FCE:L.W_FCE + 6], q * fl * FMAX, rtol=1e-13)
+
+
+def test_isometric_fixed_point(huxley_config):
+    """From the A.8 state at rest (COM over the toe, constant STIM), n and F_CE drift < 1e-12 relative over 1 s."""
+    cfg = with_overrides(huxley_config, {
+        "initial_state.com_over_toe": True, "stimulation.switch_times": [1.0] * 6,
+        "integrator.t_after_last_switch": 1e-9, "integrator.takeoff_detection": False,
+        "integrator.dt": 1e-4, "huxley.dx": 0.05, "integrator.record_dt": 0.01})
+    sim = Simulator(cfg)
+    res = sim.run()
+    assert str(res.status) == "t_max" and res.t_stop == pytest.approx(1.0, abs=1e-6)
+    fce = res.trajectory[[f"fce_{m}" for m in MUSCLES]].to_numpy()
+    assert np.abs(fce / fce[0] - 1).max() < 1e-12
+    for m in range(6):
+        base = ce_huxley.CP_MUS + ce_huxley.MB * m
+        off, nb = int(sim.setup.cp[base + ce_huxley.M_YOFF]), int(sim.setup.cp[base + ce_huxley.M_NBINS])
+        bins = slice(off + ce_huxley.B_BINS, off + ce_huxley.B_BINS + nb)
+        n_end, n_start = res.state["y"][bins], sim.y0[bins]
+        assert np.abs(n_end - n_start).max() < 1e-12 * n_start.max()
+        assert res.state["y"][off + ce_huxley.B_LCE] == pytest.approx(sim.y0[off + ce_huxley.B_LCE], rel=1e-12)
+
+
+@pytest.mark.parametrize("v", [-8.0, -4.0, -1.0, 2.0, 8.0])
+def test_constant_velocity_settles_on_steady_fv(v):
+    """One CE at constant velocity (f_L = 1, a = 1), bins + Heun + pruning, settles on steady_fv within 2e-3 F0."""
+    t, force = constant_velocity_force(v, duration=0.05)
+    assert abs(force[-1] - steady_fv(v)) < 2e-3
+    assert abs(force[-1] - force[-501]) < 1e-5          # settled: the last 5 ms are flat
+
+
+def test_force_balance_and_outputs_p1(p1_run, hill_config):
+    """Over the P1 jump |F_SE - F_CE - F_PE| < 1e-3 Fmax; detach_total is the integral of detach_<m>."""
+    res = p1_run
+    assert res.ok
+    traj = res.trajectory
+    for m, fmax in zip(MUSCLES, FMAX):
+        assert np.abs(traj[f"balance_{m}"]).max() < 1e-3 * fmax
+        total = np.trapezoid(traj[f"detach_{m}"], traj["t"])
+        assert res.extras["detach_total"][MUSCLES.index(m)] == pytest.approx(total, rel=2e-3)
+        assert traj[f"detach_{m}"].min() > 0
+    hill = Simulator(hill_config).run(record=False)
+    print(f"P1 heights: huxley {res.height:.6f} m, hill {hill.height:.6f} m")
+    assert abs(res.height - hill.height) < 0.05          # same jump, another CE: within 5 cm
+
+
+def test_no_bin_grows_outside_the_support(p1_run, huxley_config):
+    """Fast shortening (vasti near take-off): 0 <= n <= 1 everywhere; without pruning the far bins explode (A.9)."""
+    snaps = p1_run.snapshots
+    assert snaps.attrs["muscle"] == "vas" and snaps["t"].nunique() > 100
+    assert snaps["x"].min() >= -2.0 and snaps["x"].max() <= 3.0
+    assert snaps["n"].min() >= -1e-15 and snaps["n"].max() <= 1.0
+    y = p1_run.state["y"]
+    assert y[L.N_SHARED:].min() > -1e-12
+    unpruned = Simulator(with_overrides(huxley_config, {"huxley.prune": 0.0})).run(record=False)
+    assert not unpruned.ok and unpruned.state["y"][L.N_SHARED:].min() < -1.0
+
+
+def test_detachment_normalisation_is_dx_independent(p1_run, huxley_config):
+    """detach_total with dx = 0.02 h matches dx = 0.01 h within 1 % (the normalisation removes dx)."""
+    coarse = Simulator(with_overrides(huxley_config, {"huxley.dx": 0.02})).run(record=False)
+    np.testing.assert_allclose(coarse.extras["detach_total"], p1_run.extras["detach_total"], rtol=1e-2)
+    assert coarse.height == pytest.approx(p1_run.height, abs=2e-3)
+
+
+def _run_random(T):
+    """Worker: one reference Huxley jump."""
+    r = Simulator(load_config(CONFIGS / "huxley.toml")).run(T, record=False)
+    return r.height, int(r.status), r.takeoff_time, sum(r.extras["detach_total"])
+
+
+def _sweep(n):
+    """n random switch-time vectors over [0, 0.5] s on two processes."""
+    T = np.random.default_rng(4).uniform(0.0, 0.5, (n, 6))
+    with ProcessPoolExecutor(max_workers=min(2, os.cpu_count() or 1)) as pool:
+        return list(pool.map(_run_random, T))
+
+
+def test_random_patterns_no_nan():
+    """20 random patterns: no exception, every number finite."""
+    rows = _sweep(20)
+    assert all(all(math.isfinite(v) for v in row) for row in rows)
+
+
+@pytest.mark.slow
+def test_random_patterns_no_nan_200():
+    """The same over 200 patterns (slow)."""
+    rows = _sweep(200)
+    assert all(all(math.isfinite(v) for v in row) for row in rows)
