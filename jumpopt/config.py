@@ -148,8 +148,8 @@ class IntegratorConfig:
     method: str = "adaptive"          # "adaptive" (Dormand-Prince 5(4)) or "heun"
     dt: float = 1e-5                  # s, Heun step
     switch_mode: str = "breakpoint"   # Heun: "stage" (STIM at stage times, t > T) or "breakpoint"
-    rtol: float = 1e-9                # adaptive: relative tolerance
-    atol: float = 1e-9                # adaptive: absolute tolerance
+    rtol: float = 1e-8                # adaptive: relative tolerance (1e-7 is the loosest within 1e-6 m of scipy)
+    atol: float = 1e-8                # adaptive: absolute tolerance
     max_steps: int = 20_000           # adaptive: accepted+rejected step cap -> status step_cap
     h_min: float = 1e-12              # s, adaptive: smallest step before status step_cap
     record_dt: float = 1e-3           # s, trajectory sampling (0: no trajectory)
@@ -188,11 +188,24 @@ class HuxleyConfig:
     prune: float = 1e-20              # bins outside the support with n below prune * max n are set to 0
     snapshot_muscle: str = "vas"      # muscle whose n(x) is stored beside the trajectory
     snapshot_every: int = 0           # steps between n(x) snapshots (0: none)
+    # huxley-fast (crossbridge.md Part D): moving window, exact exponential bin update, algebraic lce
+    fast_dx: float = 0.025            # h, bin width of the moving window
+    fast_max_step: float = 6e-4       # s, largest integrator step (bins travel |u| h per step)
+    fast_window: int = 4000           # bins, capacity of the window (more: status window_overflow)
+    fast_drop: float = 1e-9           # bins outside the support below fast_drop * max n leave the window
+    fast_corrector: int = 0           # extra passes of the bin update with the corrected end length
+    fast_max_travel: float = 0.3      # h, bins travel at most this far per sub-step of the exact update
+    # huxley-dm (Zahalak 1981 distribution moments, docs/huxley_dm.md)
+    dm_quadrature: int = 8            # Gauss-Legendre nodes per smoothing interval of the rates
 
     def validate(self, p: str) -> None:
         """Check ranges."""
-        for name in ("f1", "g2", "g3", "sf", "dx"):
+        for name in ("f1", "g2", "g3", "sf", "dx", "fast_dx", "fast_max_step", "fast_drop", "fast_max_travel"):
             _positive(f"{p}.{name}", getattr(self, name))
+        if self.fast_window < 16:
+            raise ConfigError(f"{p}.fast_window: expected an integer >= 16, got {self.fast_window!r}")
+        if self.fast_corrector < 0:
+            raise ConfigError(f"{p}.fast_corrector: expected a non-negative integer, got {self.fast_corrector!r}")
         for name in ("g1", "eps", "prune"):
             _positive(f"{p}.{name}", getattr(self, name), strict=False)
         if self.eps >= 0.5:
@@ -200,11 +213,125 @@ class HuxleyConfig:
         _choice(f"{p}.snapshot_muscle", self.snapshot_muscle, MUSCLES)
         if self.snapshot_every < 0:
             raise ConfigError(f"{p}.snapshot_every: expected a non-negative integer, got {self.snapshot_every!r}")
+        _integer(f"{p}.dm_quadrature", self.dm_quadrature, 2, 64)
+
+
+def _integer(path: str, value: int, minimum: int, maximum: int | None = None) -> None:
+    """Raise unless minimum <= value (<= maximum)."""
+    if value < minimum or (maximum is not None and value > maximum):
+        want = f"an integer in {minimum}..{maximum}" if maximum is not None else f"an integer >= {minimum}"
+        raise ConfigError(f"{path}: expected {want}, got {value!r}")
+
+
+def _probability(path: str, value: float) -> None:
+    """Raise unless 0 <= value <= 1."""
+    if not 0.0 <= value <= 1.0:
+        raise ConfigError(f"{path}: expected a probability in [0, 1], got {value!r}")
+
+
+@dataclass(frozen=True)
+class GAConfig:
+    """The genetic algorithm over the six switch times (model.md §9; defaults from tests/test_ga.py).
+
+    Budgets: 0 means no limit; at least one of max_generations, max_evaluations, stall_generations
+    must be set. Simulations served from the memo (cache hits) do not count toward max_evaluations.
+    """
+
+    seed: int = 0                     # SeedSequence seed of the run's only random stream
+    bits: int = 16                    # bits per gene (1..32)
+    population: int = 100             # individuals per generation (>= 2)
+    coding: str = "gray"              # "gray" (default, see jumpopt/ga/algorithm.py) or "binary" (§9)
+    n_elite: int = 5                  # genomes copied unchanged into the next generation (< population)
+    tournament_size: int = 2          # entrants per tournament, drawn with replacement
+    crossover: str = "uniform"        # "uniform" (p = 0.5 per bit), "one_point" or "two_point"
+    crossover_rate: float = 0.8       # probability that a pair of parents is crossed (else cloned)
+    mutation_rate: float | None = None  # per-bit flip probability; None: 1 / (6 bits)
+    t_lo: float = 0.0                 # s, lower bound of every switch time
+    t_hi: float = 0.5                 # s, upper bound of every switch time
+    t_lo_muscles: tuple[float, ...] | None = None  # s, six lower bounds (sol .. ham); replace t_lo
+    t_hi_muscles: tuple[float, ...] | None = None  # s, six upper bounds (sol .. ham); replace t_hi
+    max_generations: int = 1000       # stop after this many generations (0: no limit)
+    max_evaluations: int = 0          # never run more simulations than this (0: no limit)
+    stall_generations: int = 200      # stop when the best gained < stall_tol over this many (0: off)
+    stall_tol: float = 1e-5           # m, see stall_generations
+
+    def bounds(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        """The six lower and six upper switch-time bounds (s)."""
+        lo = self.t_lo_muscles if self.t_lo_muscles is not None else (self.t_lo,) * len(MUSCLES)
+        hi = self.t_hi_muscles if self.t_hi_muscles is not None else (self.t_hi,) * len(MUSCLES)
+        return tuple(lo), tuple(hi)
+
+    def validate(self, p: str) -> None:
+        """Check ranges, choices, bounds and that some stopping rule is set."""
+        from .ga import CODINGS, CROSSOVERS  # late import, like the CE registry
+        _integer(f"{p}.seed", self.seed, 0)
+        _integer(f"{p}.bits", self.bits, 1, 32)
+        _integer(f"{p}.population", self.population, 2)
+        _choice(f"{p}.coding", self.coding, CODINGS)
+        _integer(f"{p}.n_elite", self.n_elite, 0, self.population - 1)
+        _integer(f"{p}.tournament_size", self.tournament_size, 1)
+        _choice(f"{p}.crossover", self.crossover, CROSSOVERS)
+        if self.crossover != "uniform" and len(MUSCLES) * self.bits < {"one_point": 2, "two_point": 3}[self.crossover]:
+            raise ConfigError(f"{p}.crossover: {self.crossover!r} needs more bits per genome (ga.bits = {self.bits})")
+        _probability(f"{p}.crossover_rate", self.crossover_rate)
+        if self.mutation_rate is not None:
+            _probability(f"{p}.mutation_rate", self.mutation_rate)
+        for name in ("t_lo", "t_hi"):
+            if not math.isfinite(getattr(self, name)):
+                raise ConfigError(f"{p}.{name}: expected a finite number, got {getattr(self, name)!r}")
+        for name in ("t_lo_muscles", "t_hi_muscles"):
+            _length(f"{p}.{name}", getattr(self, name), len(MUSCLES))
+            if getattr(self, name) is not None and not all(math.isfinite(t) for t in getattr(self, name)):
+                raise ConfigError(f"{p}.{name}: expected finite numbers")
+        lo, hi = self.bounds()
+        for m, a, b in zip(MUSCLES, lo, hi):
+            if not a < b:
+                names = ("t_lo" if self.t_lo_muscles is None else "t_lo_muscles",
+                         "t_hi" if self.t_hi_muscles is None else "t_hi_muscles")
+                raise ConfigError(f"{p}.{names[0]}/{names[1]}: expected t_lo < t_hi, got {a!r} >= {b!r} ({m})")
+        for name in ("max_generations", "max_evaluations", "stall_generations"):
+            _integer(f"{p}.{name}", getattr(self, name), 0)
+        _positive(f"{p}.stall_tol", self.stall_tol, strict=False)
+        if not (self.max_generations or self.max_evaluations or self.stall_generations):
+            raise ConfigError(f"{p}.max_generations/max_evaluations/stall_generations: "
+                              "expected at least one stopping rule (all are 0)")
+
+
+EXECUTORS = ("serial", "process", "dask")
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """Where and how a run executes. Execution only: left out of the config hash (see `science_dict`)."""
+
+    name: str = ""                    # run directory name under runs_dir; "": the config's name
+    runs_dir: str = "runs"            # folder of run directories (relative to the working directory)
+    executor: str = "process"         # "serial", "process" (a local process pool) or "dask"
+    workers: int = 0                  # processes or Dask workers to start; 0: os.cpu_count()
+    scheduler: str = ""               # Dask scheduler address (e.g. "tcp://host:8786"); "": a LocalCluster
+    connect_timeout: float = 10.0     # s, to reach the Dask scheduler
+    chunksize: int = 0                # simulations per task; 0: about 4 tasks per worker and generation
+    retries: int = 3                  # resubmissions of a generation's lost tasks after a worker dies
+    progress: bool = True             # tqdm progress bar on stderr
+
+    def validate(self, p: str) -> None:
+        """Check the name, the executor and the counts."""
+        if self.name and (self.name in (".", "..") or any(c in self.name for c in "/\\\0")):
+            raise ConfigError(f"{p}.name: expected a plain directory name, got {self.name!r}")
+        if not self.runs_dir:
+            raise ConfigError(f"{p}.runs_dir: expected a folder, got an empty string")
+        _choice(f"{p}.executor", self.executor, EXECUTORS)
+        _integer(f"{p}.workers", self.workers, 0)
+        _positive(f"{p}.connect_timeout", self.connect_timeout)
+        _integer(f"{p}.chunksize", self.chunksize, 0)
+        _integer(f"{p}.retries", self.retries, 0)
+        if self.scheduler and self.executor != "dask":
+            raise ConfigError(f"{p}.scheduler: only used with run.executor = 'dask', not {self.executor!r}")
 
 
 @dataclass(frozen=True)
 class Config:
-    """A whole experiment: model, start, stimulation, integrator (and later GA and run sections)."""
+    """A whole experiment: model, start, stimulation, integrator, CE options, GA and run (execution) sections."""
 
     name: str = "jump"
     description: str = ""
@@ -214,6 +341,8 @@ class Config:
     stimulation: StimulationConfig = field(default_factory=StimulationConfig)
     integrator: IntegratorConfig = field(default_factory=IntegratorConfig)
     huxley: HuxleyConfig = field(default_factory=HuxleyConfig)
+    ga: GAConfig = field(default_factory=GAConfig)
+    run: RunConfig = field(default_factory=RunConfig)
     base_dir: str = field(default=".", metadata={"internal": True})  # folder the config came from
 
     def validate(self, p: str = "") -> None:
@@ -407,7 +536,7 @@ def dumps_toml(data: dict, prefix: str = "") -> str:
 
 
 def resolved_dict(config: Config) -> dict:
-    """Everything that determines a result: the config plus the parameter-set content hash."""
+    """The whole config plus the parameter-set content hash ([run] included; see `science_dict`)."""
     data = to_dict(config)
     digest = hashlib.sha256(parameter_set_path(config).read_bytes()).hexdigest()
     data["model"]["parameter_set_sha256"] = digest
@@ -419,9 +548,23 @@ def resolved_toml(config: Config) -> str:
     return dumps_toml(resolved_dict(config)) + "\n"
 
 
+# Sections that say only where and how a run executes (executor, workers, scheduler, chunk size, run
+# folder, progress bar). They cannot change a result, since the same seed gives the same run on any
+# executor, so they are kept in the resolved copy but left out of the hash.
+EXECUTION_SECTIONS = ("run",)
+
+
+def science_dict(config: Config) -> dict:
+    """The resolved dict without the execution-only sections: everything that determines a result."""
+    data = resolved_dict(config)
+    for name in EXECUTION_SECTIONS:
+        data.pop(name, None)
+    return data
+
+
 def config_hash(config: Config) -> str:
-    """A short stable hash of the resolved config (first 16 hex digits of a SHA-256)."""
-    canonical = json.dumps(resolved_dict(config), sort_keys=True, separators=(",", ":"))
+    """A short stable hash of the resolved config without [run] (first 16 hex digits of a SHA-256)."""
+    canonical = json.dumps(science_dict(config), sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(canonical.encode()).hexdigest()[:16]
 
 

@@ -446,3 +446,33 @@ def constant_velocity_force(v, duration=0.05, rates: HuxleyRates = HuxleyRates()
     series = _constant_velocity(u, x0, n0, 1.0, rates.f1, rates.g1, rates.g2, rates.g3, rates.eps, dt, n_steps,
                                 prune)
     return np.arange(n_steps + 1) * dt, series / iso
+
+
+def constant_velocity_force_fast(v, duration=0.05, rates: HuxleyRates = HuxleyRates(), dx=0.025, dt=6e-4,
+                                 max_travel=0.3):
+    """F/F0 over time at constant velocity v (lce_opt/s), a = 1, with the huxley-fast bin update (D.3).
+
+    The exact two-point Magnus exponential step of `ce_huxley_fast.sweep` on bins moving with the
+    filaments, from isometric rest; no window upkeep (every bin kept). Returns (t, F/F0).
+    """
+    from .model.huxley import n_iso_vec
+    from .simulate.ce_huxley_fast import sweep
+    u = rates.sf * v
+    travel = abs(u) * duration
+    lo, hi = -rates.eps - 1.0, 1.0 + rates.eps + 1.0
+    lo, hi = (lo - travel, hi) if u > 0 else (lo, hi + travel)
+    k = np.arange(int(np.floor(lo / dx)), int(np.ceil(hi / dx)) + 1)
+    xi = k * dx
+    n = n_iso_vec(xi, rates)
+    iso = float(np.sum(xi * n))
+    n_steps = int(round(duration / dt))
+    out = np.empty(n_steps + 1)
+    out[0] = 1.0
+    new = np.empty_like(n)
+    for s in range(n_steps):
+        s0, s1 = u * s * dt, u * (s + 1) * dt
+        m0, m1 = sweep(n, new, 0, n.size - 1, 0, n.size - 1, int(k[0]), dx, s0, s1, 1.0, 1.0, dt, max_travel,
+                       rates.f1, rates.g1, rates.g2, rates.g3, rates.eps)
+        n, new = new, n
+        out[s + 1] = (m1 + s1 * m0) / iso
+    return np.arange(n_steps + 1) * dt, out

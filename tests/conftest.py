@@ -35,3 +35,20 @@ def make_sim():
         return cache[key]
 
     return make
+
+
+@pytest.fixture(scope="session")
+def huxley_reference():
+    """Reference Huxley jumps (configs/huxley.toml), cached per switch-time pattern."""
+    cache = {}
+    sim = {}
+
+    def run(T):
+        key = tuple(T)
+        if key not in cache:
+            if "sim" not in sim:
+                sim["sim"] = Simulator(load_config(CONFIGS / "huxley.toml"))
+            cache[key] = sim["sim"].run(list(T))
+        return cache[key]
+
+    return run

@@ -70,7 +70,8 @@ class Simulator:
         opts[I.O_RTOL] = ic.rtol
         opts[I.O_ATOL] = ic.atol
         opts[I.O_H_MIN] = ic.h_min
-        opts[I.O_H0] = 1e-4
+        opts[I.O_H_MAX] = self.setup.max_step
+        opts[I.O_H0] = min(1e-4, self.setup.max_step)
         opts[I.O_G] = self.arrays.sp[SP_G]
         return opts
 

@@ -26,8 +26,8 @@ from .layout import (ADVANCE_TYPE, IV, M2, N_SHARED, NW, RHS_TYPE, ST_LCEREL_OUT
                      ST_STEP_CAP, ST_T_MAX, V, W_COMVY, W_COMY, W_FY, W_LCEREL)
 
 # option vectors
-O_DT, O_T_MAX, O_RECORD_DT, O_LCEREL_MIN, O_LCEREL_MAX, O_MOTION, O_RTOL, O_ATOL, O_H_MIN, O_H0, O_G = range(11)
-N_OPTS = 11
+O_DT, O_T_MAX, O_RECORD_DT, O_LCEREL_MIN, O_LCEREL_MAX, O_MOTION, O_RTOL, O_ATOL, O_H_MIN, O_H0, O_G, O_H_MAX = range(12)
+N_OPTS = 12
 IO_SWITCH_MODE, IO_TAKEOFF, IO_MAX_STEPS, IO_MAX_REC, IO_SNAP_EVERY, IO_MAX_SNAP = range(6)
 N_IOPTS = 6
 # info vector (output)
@@ -364,6 +364,7 @@ def dopri5(rhs, advance, y0, z0, t_switch, stim0, sp, mp, cp, ip, opts, iopts, y
             status = ST_STEP_CAP
             t_stop = t
             break
+        h = min(h, opts[O_H_MAX])
         # never step across a switch time or t_max
         t_lim = t_max
         for m in range(6):

@@ -22,6 +22,7 @@ class CESetup(NamedTuple):
     extra_columns: tuple = ()      # (name, w offset) pairs: per-muscle trajectory columns name_<m>
     snap_idx: np.ndarray = np.zeros(0, dtype=np.int64)  # ODE states copied every snap_every steps
     snap_every: int = 0
+    max_step: float = np.inf       # s, largest step the adaptive integrator may take
 
 
 class CEModel(NamedTuple):
@@ -51,10 +52,23 @@ def _huxley():
                    ce_huxley.snapshots)
 
 
+def _huxley_fast():
+    from . import ce_huxley_fast
+    return CEModel("huxley-fast", ce_huxley_fast.rhs, ce_huxley_fast.advance, ce_huxley_fast.setup,
+                   ce_huxley_fast.summarize)
+
+
+def _huxley_dm():
+    from . import ce_huxley_dm
+    return CEModel("huxley-dm", ce_huxley_dm.rhs, ce_huxley_dm.advance, ce_huxley_dm.setup, ce_huxley_dm.summarize)
+
+
 # name -> factory (imported lazily, so a config can be validated without compiling kernels)
 CE_MODELS: dict[str, Callable[[], CEModel]] = {
     "hill": _hill,
     "huxley": _huxley,
+    "huxley-dm": _huxley_dm,
+    "huxley-fast": _huxley_fast,
 }
 
 

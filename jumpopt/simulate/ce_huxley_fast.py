@@ -1,0 +1,370 @@
+"""The fast Huxley-type CE kernel: a moving window of bins, exact exponential updates, algebraic lce.
+
+Same model as `ce_huxley` (crossbridge.md Part A; Lemaire et al. 2016; van Soest et al. 2019), other
+numerics (crossbridge.md Part D):
+- bins at material coordinates xi_k = k dx that move with the filaments, x_k = xi_k + S(lce) with
+  S = sf (lce - lce_init)/lce_opt (D.1); only a window of them is stored: bins enter with n = 0 and
+  leave when outside the support of f and below `fast_drop` times the largest n, the dropped sum n
+  and sum x n being kept (D.2); a window above its capacity stops with window_overflow;
+- after each accepted step every bin is advanced exactly over the step by the two-point Magnus
+  (Gauss-Legendre) exponential update along the straight path of the CE length (D.3):
+      n(t1) = exp(-B) n(t0) + alpha phi(B),  phi(B) = (1 - e^-B)/B,
+      B = h/2 (k_1 + k_2), alpha = h/2 (a_1 f_1 + a_2 f_2) + sqrt(3)/12 h^2 (k_1 a_2 f_2 - k_2 a_1 f_1),
+  with k = f + g and a = q f_L at the two Gauss points; denormal-size n are flushed to 0;
+- the CE length is not an ODE state: F_CE = k_f (M1 + S(lce) M0) is linear in lce for given moments
+  M0 = sum n, M1 = sum xi n, so force balance F_SE(L_MTC - lce) = F_CE(lce) + F_PE(lce) is one
+  monotone scalar equation (A.7, D.4), solved to round-off (Newton with bisection safeguard);
+- coupling to the skeleton integrator: within a step the moments evolve linearly with their kinetic
+  rates at the step start, dM_j/dt = a F_j - L_j (F_j = sum xi^j f, L_j = sum xi^j (f + g) n), a at
+  the mid-point; the bins are then advanced exactly by `advance` with the end length predicted from
+  that model and corrected `fast_corrector` times from the updated bins. The step is limited to
+  `fast_max_step`. z holds the window and the moments at the step start, so a rejected adaptive step
+  leaves it untouched.
+Force-free rule (no bridges, both springs slack): the CE follows the MTC, keeping the SEE length.
+"""
+import math
+
+import numpy as np
+from numba import njit
+
+from ..model import params as P
+from ..model.hill import force_length
+from ..model.huxley import HuxleyRates, n_iso_vec, rate_f, rate_g
+from ..model.tendon import spring_force, spring_stiffness
+from .body import activation_rates, active_state, muscle_geometry, skeleton_rates
+from .layout import (ADVANCE_SIG, RHS_SIG, ST_OK, ST_WINDOW_OVERFLOW, W_EXTRA, W_FCE, W_FPE, W_FSE, W_LCEREL,
+                     W_VCEREL, Y_WORK)
+from .registry import CESetup
+
+# cp: rates and numerics, then per muscle [k_f, iso, lce_init, lce_opt]
+CP_F1, CP_G1, CP_G2, CP_G3, CP_EPS, CP_SF, CP_DX, CP_DROP, CP_NCORR, CP_WCAP, CP_TRAVEL = range(11)
+CP_MUS, MB = 11, 4
+M_KF, M_ISO, M_LCE_INIT, M_LCEOPT = range(MB)
+# z: the step-start time, then per muscle a header and the window buffer
+Z_T0 = 0
+(H_KB, H_JA, H_JB, H_LCE, H_LSE, H_M0, H_M1, H_F0, H_F1, H_L0, H_L1, H_A, H_D, H_DETACH, H_DROP_N,
+ H_DROP_XN, H_DROP_MAX, H_WMAX, H_AMAX) = range(19)
+NH = 19
+W_DETACH, W_BALANCE = W_EXTRA, W_EXTRA + 6
+GAUSS = math.sqrt(3.0) / 6.0
+MAGNUS = math.sqrt(3.0) / 12.0
+
+
+@njit(cache=True)
+def block(m, wcap):
+    """Offset of muscle m's block in z."""
+    return 1 + m * (NH + wcap)
+
+
+@njit(cache=True)
+def balance_residual(lce, lmtc, A, B, lse0, kse, lpe0, kpe):
+    """F_SE(lmtc - lce) - (A + B lce) - F_PE(lce) (N) and its derivative in lce (N/m)."""
+    g = spring_force(lmtc - lce, lse0, kse) - (A + B * lce) - spring_force(lce, lpe0, kpe)
+    dg = -spring_stiffness(lmtc - lce, lse0, kse) - B - spring_stiffness(lce, lpe0, kpe)
+    return g, dg
+
+
+@njit(cache=True)
+def solve_lce(lmtc, A, B, lse0, kse, lpe0, kpe, guess, lse_prev):
+    """CE length (m) with F_SE = F_CE + F_PE, F_CE = A + B lce (A.7); force-free: keep the SEE length lse_prev."""
+    g, dg = balance_residual(guess, lmtc, A, B, lse0, kse, lpe0, kpe)
+    if g == 0.0:
+        return guess
+    step = 1e-4 * max(abs(guess), 1e-3)
+    lo, hi = guess, guess
+    found = False
+    for _ in range(80):                      # bracket the single root of the decreasing g
+        if g > 0.0:
+            hi = hi + step
+            gh, _ = balance_residual(hi, lmtc, A, B, lse0, kse, lpe0, kpe)
+            if gh <= 0.0:
+                lo = hi - step
+                found = True
+                break
+        else:
+            lo = lo - step
+            gl, _ = balance_residual(lo, lmtc, A, B, lse0, kse, lpe0, kpe)
+            if gl >= 0.0:
+                hi = lo + step
+                found = True
+                break
+        step *= 2.0
+    if not found:
+        return lmtc - lse_prev
+    x = min(max(guess, lo), hi)
+    for _ in range(100):
+        g, dg = balance_residual(x, lmtc, A, B, lse0, kse, lpe0, kpe)
+        if g > 0.0:
+            lo = x
+        else:
+            hi = x
+        if dg < 0.0:
+            xn = x - g / dg
+        else:
+            xn = 0.5 * (lo + hi)
+        if not (lo < xn < hi):
+            xn = 0.5 * (lo + hi)
+        if abs(xn - x) <= 1e-15 * max(abs(x), 1e-3) or hi - lo <= 1e-15 * max(abs(x), 1e-3):
+            return xn
+        x = xn
+    if hi - lo > 1e-9 * max(abs(x), 1e-3):      # both springs slack and no bridges: force-free
+        return lmtc - lse_prev
+    return x
+
+
+@njit(cache=True)
+def ce_force_coefficients(kf, sf, lce_opt, lce_init, m0, m1):
+    """F_CE = A + B lce for moments M0 = sum n, M1 = sum xi n: A = k_f (M1 - sf lce_init M0/lce_opt), B = k_f sf M0/lce_opt."""
+    B = kf * sf * m0 / lce_opt
+    return kf * m1 - B * lce_init, B
+
+
+@njit(RHS_SIG, cache=True)
+def rhs(t, y, z, stim, sp, mp, cp, ip, dy, w):
+    """Skeleton and activation with the CE as its moments evolving linearly from the step start; lce algebraic."""
+    lmtc, vmtc, r = muscle_geometry(y, mp)
+    wcap = int(cp[CP_WCAP])
+    sf = cp[CP_SF]
+    dt0 = t - z[Z_T0]
+    lcerel = np.empty(6)
+    for m in range(6):
+        lcerel[m] = z[block(m, wcap) + H_LCE] / mp[m, P.MP_LCEOPT]
+    q = active_state(y, lcerel, mp, ip, w)
+    fse = np.empty(6)
+    for m in range(6):
+        b = block(m, wcap)
+        base = CP_MUS + MB * m
+        kf, lce_init, lce_opt = cp[base + M_KF], cp[base + M_LCE_INIT], mp[m, P.MP_LCEOPT]
+        fl0 = force_length(lcerel[m], mp[m, P.MP_WIDTH], ip[P.IP_FL], mp[m, P.MP_FL_FLOOR])
+        a_mid = 0.5 * (z[b + H_A] + q[m] * fl0)
+        dm0 = a_mid * z[b + H_F0] - z[b + H_L0]
+        dm1 = a_mid * z[b + H_F1] - z[b + H_L1]
+        m0 = z[b + H_M0] + dt0 * dm0
+        m1 = z[b + H_M1] + dt0 * dm1
+        A, B = ce_force_coefficients(kf, sf, lce_opt, lce_init, m0, m1)
+        lse0, kse = mp[m, P.MP_LSE0], mp[m, P.MP_KSE]
+        lpe0, kpe = mp[m, P.MP_LPE0], (mp[m, P.MP_KPE] if ip[P.IP_PEE] == 1 else 0.0)
+        lce = solve_lce(lmtc[m], A, B, lse0, kse, lpe0, kpe, z[b + H_LCE], z[b + H_LSE])
+        fse[m] = spring_force(lmtc[m] - lce, lse0, kse)
+        fpe = spring_force(lce, lpe0, kpe)
+        fce = A + B * lce
+        # instantaneous velocity from the time derivative of the force balance (A.6 with these moments)
+        kse_l = spring_stiffness(lmtc[m] - lce, lse0, kse)
+        kpe_l = spring_stiffness(lce, lpe0, kpe)
+        shift = sf * (lce - lce_init) / lce_opt
+        den = kse_l + B + kpe_l
+        lcedot = (kse_l * vmtc[m] - kf * (dm1 + shift * dm0)) / den if den > 0.0 else vmtc[m]
+        dy[Y_WORK + m] = -fce * lcedot
+        w[W_LCEREL + m] = lce / lce_opt
+        w[W_VCEREL + m] = lcedot / lce_opt
+        w[W_FSE + m] = fse[m]
+        w[W_FCE + m] = fce
+        w[W_FPE + m] = fpe
+        w[W_DETACH + m] = z[b + H_D] / cp[base + M_ISO]
+        w[W_BALANCE + m] = fse[m] - fce - fpe
+    activation_rates(y, stim, mp, ip, dy, w)
+    skeleton_rates(y, fse, r, lmtc, sp, ip, dy, w)
+
+
+@njit(cache=True)
+def flush(v):
+    """Denormal-size values to 0 (they slow every flop ~100x)."""
+    return v if abs(v) > 1e-200 else 0.0
+
+
+@njit(cache=True)
+def support_indices(shift, dx, eps, kb):
+    """Window positions j (k = kb + j) whose bins lie in the support [-eps, 1 + eps] of f at this shift."""
+    return int(math.floor((-eps - shift) / dx)) - kb, int(math.ceil((1.0 + eps - shift) / dx)) - kb
+
+
+@njit(cache=True)
+def sweep(n_old, n_new, j0, j1, ja, jb, kb, dx, s0, s1, a0, a1, h, max_travel, f1, g1, g2, g3, eps):
+    """Advance window bins j0..j1 (k = kb + j) over a step along x = xi + s, s0 -> s1, a0 -> a1; returns (M0, M1).
+
+    Bins outside the occupied range ja..jb enter with n = 0 (they were never inside the support). The step
+    is split into equal sub-steps so that no bin travels more than max_travel (h) in one (D.3).
+    """
+    n_sub = max(1, int(math.ceil(abs(s1 - s0) / max_travel)))
+    hs = h / n_sub
+    m0 = 0.0
+    m1 = 0.0
+    for j in range(j0, j1 + 1):
+        xi = (kb + j) * dx
+        n = n_old[j] if ja <= j <= jb else 0.0
+        for i in range(n_sub):
+            th1 = (i + 0.5 - GAUSS) / n_sub
+            th2 = (i + 0.5 + GAUSS) / n_sub
+            fa = rate_f(xi + s0 + th1 * (s1 - s0), f1, eps)
+            ka = fa + rate_g(xi + s0 + th1 * (s1 - s0), g1, g2, g3, eps)
+            fb = rate_f(xi + s0 + th2 * (s1 - s0), f1, eps)
+            kb_ = fb + rate_g(xi + s0 + th2 * (s1 - s0), g1, g2, g3, eps)
+            aa = a0 + th1 * (a1 - a0)
+            ab = a0 + th2 * (a1 - a0)
+            big = 0.5 * hs * (ka + kb_)
+            alpha = 0.5 * hs * (aa * fa + ab * fb) + MAGNUS * hs * hs * (ka * ab * fb - kb_ * aa * fa)
+            e = math.exp(-big)
+            phi = (1.0 - e) / big if big > 1e-12 else 1.0 - 0.5 * big
+            n = flush(e * n + alpha * phi)
+        n_new[j] = n
+        m0 += n
+        m1 += xi * n
+    return m0, m1
+
+
+@njit(ADVANCE_SIG, cache=True)
+def advance(t0, y0, t1, y1, z, z_new, stim, sp, mp, cp, ip):
+    """Exact update of every window bin over the accepted step, lce from force balance, window upkeep."""
+    f1, g1, g2, g3, eps, sf, dx = cp[CP_F1], cp[CP_G1], cp[CP_G2], cp[CP_G3], cp[CP_EPS], cp[CP_SF], cp[CP_DX]
+    wcap = int(cp[CP_WCAP])
+    h = t1 - t0
+    lmtc, _, _ = muscle_geometry(y1, mp)
+    lcerel1 = np.empty(6)
+    for m in range(6):
+        lcerel1[m] = z[block(m, wcap) + H_LCE] / mp[m, P.MP_LCEOPT]
+    wq = np.zeros(80)
+    q1 = active_state(y1, lcerel1, mp, ip, wq)
+    z_new[Z_T0] = t1
+    for m in range(6):
+        b = block(m, wcap)
+        base = CP_MUS + MB * m
+        kf, lce_init, lce_opt = cp[base + M_KF], cp[base + M_LCE_INIT], mp[m, P.MP_LCEOPT]
+        lse0, kse = mp[m, P.MP_LSE0], mp[m, P.MP_KSE]
+        lpe0, kpe = mp[m, P.MP_LPE0], (mp[m, P.MP_KPE] if ip[P.IP_PEE] == 1 else 0.0)
+        kb, ja, jb = int(z[b + H_KB]), int(z[b + H_JA]), int(z[b + H_JB])
+        lce0, a0 = z[b + H_LCE], z[b + H_A]
+        s0 = sf * (lce0 - lce_init) / lce_opt
+        # predictor: the end length of the linear-moment model used by rhs
+        fl0 = force_length(lce0 / lce_opt, mp[m, P.MP_WIDTH], ip[P.IP_FL], mp[m, P.MP_FL_FLOOR])
+        a_mid = 0.5 * (a0 + q1[m] * fl0)
+        A, B = ce_force_coefficients(kf, sf, lce_opt, lce_init, z[b + H_M0] + h * (a_mid * z[b + H_F0] - z[b + H_L0]),
+                                     z[b + H_M1] + h * (a_mid * z[b + H_F1] - z[b + H_L1]))
+        lce1 = solve_lce(lmtc[m], A, B, lse0, kse, lpe0, kpe, lce0, z[b + H_LSE])
+        j0 = j1 = 0
+        for it in range(1 + int(cp[CP_NCORR])):
+            s1 = sf * (lce1 - lce_init) / lce_opt
+            a1 = q1[m] * force_length(lce1 / lce_opt, mp[m, P.MP_WIDTH], ip[P.IP_FL], mp[m, P.MP_FL_FLOOR])
+            lo0, hi0 = support_indices(s0, dx, eps, kb)
+            lo1, hi1 = support_indices(s1, dx, eps, kb)
+            j0, j1 = min(ja, lo0, lo1), max(jb, hi0, hi1)
+            if j0 < 0 or j1 > wcap - 1:
+                return ST_WINDOW_OVERFLOW
+            m0, m1 = sweep(z[b + NH:b + NH + wcap], z_new[b + NH:b + NH + wcap], j0, j1, ja, jb, kb, dx, s0, s1,
+                           a0, a1, h, cp[CP_TRAVEL], f1, g1, g2, g3, eps)
+            A, B = ce_force_coefficients(kf, sf, lce_opt, lce_init, m0, m1)
+            lce1 = solve_lce(lmtc[m], A, B, lse0, kse, lpe0, kpe, lce1, z[b + H_LSE])
+        s1 = sf * (lce1 - lce_init) / lce_opt
+        a1 = q1[m] * force_length(lce1 / lce_opt, mp[m, P.MP_WIDTH], ip[P.IP_FL], mp[m, P.MP_FL_FLOOR])
+        # rates at the end positions: the kinetic rates of the moments for the next step, and detachment
+        nmax = 0.0
+        sums = np.zeros(7)           # F0, F1, L0, L1, D, M0, M1
+        for j in range(j0, j1 + 1):
+            xi = (kb + j) * dx
+            n = z_new[b + NH + j]
+            f = rate_f(xi + s1, f1, eps)
+            g = rate_g(xi + s1, g1, g2, g3, eps)
+            sums[0] += f
+            sums[1] += xi * f
+            sums[2] += (f + g) * n
+            sums[3] += xi * (f + g) * n
+            sums[4] += g * n
+            sums[5] += n
+            sums[6] += xi * n
+            nmax = max(nmax, abs(n))
+        # leaving bins: outside the support and negligible, from both ends of the window
+        lo1, hi1 = support_indices(s1, dx, eps, kb)
+        thr = cp[CP_DROP] * nmax
+        drop_n, drop_xn, drop_max = z[b + H_DROP_N], z[b + H_DROP_XN], z[b + H_DROP_MAX]
+        while j0 < lo1 and abs(z_new[b + NH + j0]) < thr:
+            n = z_new[b + NH + j0]
+            xi = (kb + j0) * dx
+            drop_n += n
+            drop_xn += (xi + s1) * n
+            drop_max = max(drop_max, abs(n) / nmax if nmax > 0 else 0.0)
+            sums[5] -= n
+            sums[6] -= xi * n
+            j0 += 1
+        while j1 > hi1 and abs(z_new[b + NH + j1]) < thr:
+            n = z_new[b + NH + j1]
+            xi = (kb + j1) * dx
+            drop_n += n
+            drop_xn += (xi + s1) * n
+            drop_max = max(drop_max, abs(n) / nmax if nmax > 0 else 0.0)
+            sums[5] -= n
+            sums[6] -= xi * n
+            j1 -= 1
+        width = j1 - j0 + 1
+        margin = wcap // 8
+        if width > wcap - 2 * margin:
+            return ST_WINDOW_OVERFLOW
+        if j0 < margin or j1 > wcap - 1 - margin:          # re-centre the window in its buffer
+            start = (wcap - width) // 2
+            shift_j = start - j0
+            tmp = z_new[b + NH + j0:b + NH + j1 + 1].copy()
+            z_new[b + NH + start:b + NH + start + width] = tmp
+            kb -= shift_j
+            j0 += shift_j
+            j1 += shift_j
+        lse1 = lmtc[m] - lce1
+        z_new[b + H_KB], z_new[b + H_JA], z_new[b + H_JB] = kb, j0, j1
+        z_new[b + H_LCE], z_new[b + H_LSE] = lce1, lse1
+        z_new[b + H_M0], z_new[b + H_M1] = sums[5], sums[6]
+        z_new[b + H_F0], z_new[b + H_F1], z_new[b + H_L0], z_new[b + H_L1] = sums[0], sums[1], sums[2], sums[3]
+        z_new[b + H_A] = a1
+        z_new[b + H_D] = sums[4]
+        z_new[b + H_DETACH] = z[b + H_DETACH] + 0.5 * h * (z[b + H_D] + sums[4]) / cp[base + M_ISO]
+        z_new[b + H_DROP_N], z_new[b + H_DROP_XN], z_new[b + H_DROP_MAX] = drop_n, drop_xn, drop_max
+        z_new[b + H_WMAX] = max(z[b + H_WMAX], width)
+        z_new[b + H_AMAX] = max(z[b + H_AMAX], a1)
+    return ST_OK
+
+
+def setup(config, arrays, init):
+    """Window around the isometric distribution n = q0 f_L f/(f+g) on the fast grid (A.8), moments and rates."""
+    hc = config.huxley
+    mp, ip = arrays.mp, arrays.ip
+    rates = HuxleyRates(hc.f1, hc.g1, hc.g2, hc.g3, hc.eps, hc.sf)
+    wcap = hc.fast_window
+    cp = np.zeros(CP_MUS + MB * 6)
+    cp[:CP_MUS] = (hc.f1, hc.g1, hc.g2, hc.g3, hc.eps, hc.sf, hc.fast_dx, hc.fast_drop, hc.fast_corrector, wcap,
+                   hc.fast_max_travel)
+    z = np.zeros(1 + 6 * (NH + wcap))
+    dx = hc.fast_dx
+    for m in range(6):
+        k = np.arange(int(np.floor(-hc.eps / dx)) - 1, int(np.ceil((1 + hc.eps) / dx)) + 2)
+        xi = k * dx
+        niso = n_iso_vec(xi, rates)
+        iso = float(np.sum(xi * niso))
+        lce_opt = mp[m, P.MP_LCEOPT]
+        lce0 = float(init.lcerel[m]) * lce_opt
+        fl = force_length(float(init.lcerel[m]), mp[m, P.MP_WIDTH], ip[P.IP_FL], mp[m, P.MP_FL_FLOOR])
+        a0 = float(init.q[m]) * fl
+        n0 = a0 * niso
+        base = CP_MUS + MB * m
+        cp[base + M_KF], cp[base + M_ISO], cp[base + M_LCE_INIT], cp[base + M_LCEOPT] = (
+            mp[m, P.MP_FMAX] / iso, iso, lce0, lce_opt)
+        b = 1 + m * (NH + wcap)
+        start = (wcap - k.size) // 2
+        z[b + NH + start:b + NH + start + k.size] = n0
+        f = np.array([rate_f(x, hc.f1, hc.eps) for x in xi])
+        g = np.array([rate_g(x, hc.g1, hc.g2, hc.g3, hc.eps) for x in xi])
+        lmtc0 = lce0 + (mp[m, P.MP_LSE0] + np.sqrt(max(init.fse[m], 0.0) / mp[m, P.MP_KSE]))
+        header = {H_KB: k[0] - start, H_JA: start, H_JB: start + k.size - 1, H_LCE: lce0, H_LSE: lmtc0 - lce0,
+                  H_M0: n0.sum(), H_M1: np.sum(xi * n0), H_F0: f.sum(), H_F1: np.sum(xi * f),
+                  H_L0: np.sum((f + g) * n0), H_L1: np.sum(xi * (f + g) * n0), H_A: a0, H_D: np.sum(g * n0),
+                  H_WMAX: k.size, H_AMAX: a0}
+        for key, value in header.items():
+            z[b + key] = value
+    return CESetup(cp, np.zeros(0), z, extra_columns=(("detach", W_DETACH), ("balance", W_BALANCE)),
+                   max_step=hc.fast_max_step)
+
+
+def summarize(y, z, ce_setup):
+    """detach_total per muscle, and the window bookkeeping (dropped sums, largest dropped n, widest window)."""
+    wcap = int(ce_setup.cp[CP_WCAP])
+    b = [1 + m * (NH + wcap) for m in range(6)]
+    return {"detach_total": tuple(float(z[i + H_DETACH]) for i in b),
+            "dropped_n": tuple(float(z[i + H_DROP_N]) for i in b),
+            "dropped_max_rel": tuple(float(z[i + H_DROP_MAX]) for i in b),
+            "window_max": tuple(int(z[i + H_WMAX]) for i in b),
+            "a_max": tuple(float(z[i + H_AMAX]) for i in b)}
