@@ -40,7 +40,8 @@ def filter_offline(t, lmtc, tau):
 
 def test_between_step_state_ignores_rejected_steps(registered, hill_config):
     """advance runs once per accepted step (never for a rejected one) and z matches an offline filter."""
-    cfg = with_overrides(hill_config, {"model.muscle": "hill-filtered", "integrator.record_dt": 1e-4})
+    cfg = with_overrides(hill_config, {"model.muscle": "hill-filtered", "integrator.record_dt": 1e-4,
+                                       "integrator.rtol": 1e-9, "integrator.atol": 1e-9})
     res = Simulator(cfg).run()
     assert res.ok and res.n_rejected > 10                      # the integrator did reject steps
     z = res.state["z"]
