@@ -96,7 +96,7 @@ def test_no_bin_grows_outside_the_support(p1_run, huxley_config):
     y = p1_run.state["y"]
     assert y[L.N_SHARED:].min() > -1e-12
     unpruned = Simulator(with_overrides(huxley_config, {"huxley.prune": 0.0})).run(record=False)
-    assert not unpruned.ok and unpruned.state["y"][L.N_SHARED:].min() < -1.0
+    assert str(unpruned.status) == "diverged" and unpruned.t_stop < 0.1   # lost force balance, caught
 
 
 def test_detachment_normalisation_is_dx_independent(p1_run, huxley_config):

@@ -15,7 +15,9 @@ slack, the denominator 0): the CE follows the MTC (lce' = L_MTC'), keeping the s
 Only bins inside the support of f or with n != 0 are evaluated (A.9); after each accepted step
 `advance` sets n = 0 for bins outside the support below `prune` times the muscle's largest n (the
 stability trap of A.9: far bins with tiny n would grow under Heun) and stores the range of non-zero
-bins in z. A run whose attachment region reaches the end of its grid stops with grid_exhausted.
+bins in z. A run whose attachment region reaches the end of its grid stops with grid_exhausted; one whose force
+balance is off by more than 5 % Fmax (an unstable step: dt too large for the explicit scheme) stops
+with diverged instead of producing a false take-off from an exploded state.
 The grid covers every bond length the attachment region can reach for lcerel within the guards.
 """
 import math
@@ -30,7 +32,7 @@ from ..model.hill import force_length
 from ..model.huxley import bin_grid, bin_rate, force_normaliser, n_iso_vec, HuxleyRates
 from ..model.tendon import spring_force, spring_stiffness
 from .body import activation_rates, active_state, muscle_geometry, skeleton_rates
-from .layout import (ADVANCE_SIG, N_SHARED, RHS_SIG, ST_GRID_EXHAUSTED, ST_OK, W_EXTRA, W_FCE, W_FPE, W_FSE,
+from .layout import (ADVANCE_SIG, N_SHARED, RHS_SIG, ST_DIVERGED, ST_GRID_EXHAUSTED, ST_OK, W_EXTRA, W_FCE, W_FPE, W_FSE,
                      W_LCEREL, W_VCEREL, Y_WORK)
 from .registry import CESetup
 
@@ -41,6 +43,14 @@ M_YOFF, M_NBINS, M_X0, M_KF, M_ISO, M_LCEREL0, M_LCEOPT = range(MB)
 # per-muscle y block: [lce (m), integral of the detachment rate, n_0 .. n_(N-1)]
 B_LCE, B_DETACH, B_BINS = 0, 1, 2
 W_DETACH, W_BALANCE = W_EXTRA, W_EXTRA + 6
+MAX_IMBALANCE = 0.05     # |F_SE - F_CE - F_PE| / Fmax above this: the explicit scheme diverged (status diverged)
+
+
+@njit(cache=True)
+def muscle_length(y, mp, m):
+    """MTC length of muscle m (m)."""
+    lmtc, _, _ = muscle_geometry(y, mp)
+    return lmtc[m]
 
 
 @njit(cache=True)
@@ -129,8 +139,17 @@ def advance(t0, y0, t1, y1, z, z_new, stim, sp, mp, cp, ip):
         lo = max(0, min(s_lo, int(z[2 * m])))
         hi = min(nb - 1, max(s_hi, int(z[2 * m + 1])))
         nmax = 0.0
+        sum_xn = 0.0
         for i in range(lo, hi + 1):
             nmax = max(nmax, abs(n[i]))
+            sum_xn += (x0s + i * dx + shift) * n[i]
+        # an unstable explicit step shows as lost force balance long before it overflows (A.9)
+        lce = y1[off + B_LCE]
+        lmtc = muscle_length(y1, mp, m)
+        fpe = spring_force(lce, mp[m, P.MP_LPE0], mp[m, P.MP_KPE]) if ip[P.IP_PEE] == 1 else 0.0
+        imbalance = spring_force(lmtc - lce, mp[m, P.MP_LSE0], mp[m, P.MP_KSE]) - cp[base + M_KF] * sum_xn - fpe
+        if not abs(imbalance) <= MAX_IMBALANCE * mp[m, P.MP_FMAX]:
+            return ST_DIVERGED
         threshold = prune * nmax
         first = nb
         last = -1

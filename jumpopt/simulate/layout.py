@@ -18,7 +18,7 @@ MUSCLE_BLOCKS = (("lcerel", W_LCEREL), ("vcerel", W_VCEREL), ("gamma", None), ("
                  ("q", W_Q), ("fse", W_FSE), ("fce", W_FCE), ("fpe", W_FPE), ("lmtc", W_LMTC))
 
 # status codes of a simulation (see result.Status)
-ST_OK, ST_T_MAX, ST_LCEREL_OUT, ST_NON_FINITE, ST_STEP_CAP, ST_GRID_EXHAUSTED, ST_WINDOW_OVERFLOW = range(7)
+ST_OK, ST_T_MAX, ST_LCEREL_OUT, ST_NON_FINITE, ST_STEP_CAP, ST_GRID_EXHAUSTED, ST_WINDOW_OVERFLOW, ST_DIVERGED = range(8)
 
 f8, i8 = types.float64, types.int64
 V = types.Array(f8, 1, "C")

@@ -21,6 +21,7 @@ class Status(enum.IntEnum):
     STEP_CAP = L.ST_STEP_CAP           # adaptive integrator stalled (max_steps or h < h_min)
     GRID_EXHAUSTED = L.ST_GRID_EXHAUSTED    # cross-bridge bins left their grid
     WINDOW_OVERFLOW = L.ST_WINDOW_OVERFLOW  # cross-bridge window above its maximum
+    DIVERGED = L.ST_DIVERGED           # an explicit solver lost force balance (unstable step)
 
     def __str__(self) -> str:
         return self.name.lower()
