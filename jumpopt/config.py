@@ -196,7 +196,8 @@ class HuxleyConfig:
     fast_corrector: int = 0           # extra passes of the bin update with the corrected end length
     fast_max_travel: float = 0.3      # h, bins travel at most this far per sub-step of the exact update
     # huxley-dm (Zahalak 1981 distribution moments, docs/huxley_dm.md)
-    dm_quadrature: int = 8            # Gauss-Legendre nodes per smoothing interval of the rates
+    dm_quadrature: int = 6            # Gauss-Legendre nodes per smoothing interval of the rates
+    dm_balance_rate: float = 1000.0   # 1/s, drift correction of F_SE = F_CE + F_PE in the velocity constraint (0: none)
 
     def validate(self, p: str) -> None:
         """Check ranges."""
@@ -214,6 +215,7 @@ class HuxleyConfig:
         if self.snapshot_every < 0:
             raise ConfigError(f"{p}.snapshot_every: expected a non-negative integer, got {self.snapshot_every!r}")
         _integer(f"{p}.dm_quadrature", self.dm_quadrature, 2, 64)
+        _positive(f"{p}.dm_balance_rate", self.dm_balance_rate, strict=False)
 
 
 def _integer(path: str, value: int, minimum: int, maximum: int | None = None) -> None:
@@ -271,8 +273,6 @@ class GAConfig:
         _integer(f"{p}.n_elite", self.n_elite, 0, self.population - 1)
         _integer(f"{p}.tournament_size", self.tournament_size, 1)
         _choice(f"{p}.crossover", self.crossover, CROSSOVERS)
-        if self.crossover != "uniform" and len(MUSCLES) * self.bits < {"one_point": 2, "two_point": 3}[self.crossover]:
-            raise ConfigError(f"{p}.crossover: {self.crossover!r} needs more bits per genome (ga.bits = {self.bits})")
         _probability(f"{p}.crossover_rate", self.crossover_rate)
         if self.mutation_rate is not None:
             _probability(f"{p}.mutation_rate", self.mutation_rate)

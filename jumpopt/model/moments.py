@@ -1,0 +1,399 @@
+"""Distribution-moment (DM) approximation of the two-state Huxley CE (Zahalak 1981, Math Biosci 55:89).
+
+Sources
+-------
+* Zahalak (1981) Math Biosci 55:89-114: moment equations of the Huxley PDE and the Gaussian closure.
+* Project reference ``shared/reference/crossbridge.md`` Part A (A.2 PDE, A.3 rates, A.4 source
+  factor a = q f_L, A.5 force, A.6 velocity constraint). B.6 gives the moment equations of the ISB
+  model; the ones here are derived for Part A in ``docs/huxley_dm.md``.
+
+Units and conventions
+---------------------
+x in units of h; u [h/s] = sf * lce'/lce_opt, u > 0 lengthening (crossbridge.md convention);
+rates in s^-1; n is the attached fraction per h, so the moments Q_lambda = int x^lambda n dx have
+units h^lambda.
+
+Moment equations (from u dn/dx + dn/dt = a f - (f + g) n, integration by parts on the convection)::
+
+    dQ0/dt =            a S0 - Phi0
+    dQ1/dt =   u Q0   + a S1 - Phi1
+    dQ2/dt = 2 u Q1   + a S2 - Phi2
+
+with the source constants S_lambda = int x^lambda f dx and the losses Phi_lambda = int x^lambda (f + g) n dx
+evaluated on the Gaussian n(x) = Q0 N(x; p, sigma^2), p = Q1/Q0, sigma^2 = Q2/Q0 - p^2.
+
+Quadrature of the losses
+------------------------
+The A.3 rates are piecewise: quadratic tails g2 (1 + (x + eps)^2) below -eps and g3 (1 + (x - 1 - eps)^2)
+above 1 + eps, the constant f1 + g1 on [eps, 1 - eps], and cosine blends on [-eps, eps] and
+[1 - eps, 1 + eps]. The polynomial pieces are integrated exactly against the Gaussian (truncated
+normal moments, Zahalak 1981 appendix; crossbridge.md B.6); only the two blend intervals use
+Gauss-Legendre quadrature with ``nq`` nodes each, whose rates are tabulated once. The integrand is
+analytic on each blend, so a few nodes reach machine precision (unlike Gauss-Hermite over the
+whole line, which converges slowly across the C1 kinks of the rates).
+
+State variables and guards (docs/huxley_dm.md)
+----------------------------------------------
+The simulation integrates the shape state z = (ln Q0, p, ln sigma^2) (`shape_rates`), an exact change of
+variables of the moment equations: Q0 > 0 and sigma^2 > 0 by construction, Q0 enters only through the
+restoring rate r = a/Q0, and the error control sees the shape of a small population. The loss expectations
+are evaluated on a clamped shape, p in [P_MIN, P_MAX] h and sigma^2 in [S2_MIN, S2_MAX] h^2 (never active in
+the jumps measured: p in [-0.03, 1.53] h, sigma in [0.13, 0.55] h), and centred on it, so they stay bounded.
+The moment form (`full_rates`, Q-space: the equations as written, used by tests and the step cap) keeps the
+factor Q0 in the losses (Phi_l = Q0 E[x^l k]) and uses the source shape for Q0 <= Q0_TINY: finite for any finite Q.
+"""
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+__all__ = [
+    "P_MIN", "P_MAX", "S2_MIN", "S2_MAX", "Q0_TINY",
+    "blend_table", "source_moments", "gaussian_shape", "loss_moments", "moment_rates", "full_rates", "shape_rates",
+    "shape_from_moments", "moments_from_shape", "DMRates",
+    "true_iso_moments", "steady_shape", "steady_moments", "isometric_moments", "dm_steady_fv",
+]
+
+P_MIN, P_MAX = -3.0, 4.0          # h, clamp of the Gaussian mean p
+S2_MIN, S2_MAX = 1e-3, 4.0        # h^2, clamp of the Gaussian variance sigma^2
+Q0_TINY = 1e-200                  # below this Q0 the shape is undefined: use the source shape
+
+_SQRT2 = math.sqrt(2.0)
+_INV_SQRT2PI = 1.0 / math.sqrt(2.0 * math.pi)
+_TCLIP = 40.0                     # |tau| beyond which phi(tau) = 0 and Phi(tau) = 0 or 1 in double
+
+
+# --------------------------------------------------------------------------------------------
+# setup helpers (numpy): the blend table and the source constants
+
+
+def blend_table(f1, g1, g2, g3, eps, nq):
+    """Gauss-Legendre nodes x [h] on the two blends and the weighted rates w f, w g [h/s], as one flat array (A.3).
+
+    Layout: [x (2 nq), w f (2 nq), w g (2 nq)]; the first nq nodes lie on [-eps, eps], the next nq on
+    [1 - eps, 1 + eps]. eps = 0 gives zero weights (the blends vanish).
+    """
+    from .huxley import rate_f, rate_g
+    t, wt = np.polynomial.legendre.leggauss(int(nq))
+    xs, wf, wg = [], [], []
+    for centre in (0.0, 1.0):
+        x = centre + eps * t
+        w = eps * wt
+        xs.append(x)
+        wf.append(w * np.array([rate_f(v, f1, eps) for v in x]))
+        wg.append(w * np.array([rate_g(v, g1, g2, g3, eps) for v in x]))
+    return np.concatenate(xs + wf + wg).astype(np.float64)
+
+
+def source_moments(f1, eps, nq=64):
+    """S_l = int x^l f(x) dx, l = 0, 1, 2 [s^-1 h^(l+1)] (A.3; the blends by nq-point Gauss-Legendre)."""
+    tab = blend_table(f1, 0.0, 0.0, 0.0, eps, nq)
+    x, wf = tab[:2 * nq], tab[2 * nq:4 * nq]
+    lo, hi = eps, 1.0 - eps
+    s = [f1 * (hi ** (k + 1) - lo ** (k + 1)) / (k + 1) + float(np.sum(wf * x ** k)) for k in range(3)]
+    return np.array(s)
+
+
+def true_iso_moments(f1, g1, g2, g3, eps, nq=64):
+    """Moments int x^lambda n_iso dx of the true isometric distribution f/(f+g), a = 1 (A.5, A.8) [h^(lambda+1)]."""
+    from .huxley import n_iso
+    t, wt = np.polynomial.legendre.leggauss(int(nq))
+    lo, hi = eps, 1.0 - eps
+    niso_mid = f1 / (f1 + g1)
+    out = np.array([niso_mid * (hi ** (k + 1) - lo ** (k + 1)) / (k + 1) for k in range(3)])
+    for centre in (0.0, 1.0):
+        x = centre + eps * t
+        n = np.array([n_iso(v, f1, g1, g2, g3, eps) for v in x])
+        out += np.array([float(np.sum(eps * wt * n * x ** k)) for k in range(3)])
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# njit kernels: the Gaussian closure and the moment right-hand sides
+
+
+@numba.njit(cache=True)
+def _phi(t):
+    """Standard normal density phi(t), 0 beyond |t| = 40."""
+    if abs(t) >= _TCLIP:
+        return 0.0
+    return _INV_SQRT2PI * math.exp(-0.5 * t * t)
+
+
+@numba.njit(cache=True)
+def _end(x, p, inv_s):
+    """tau = (x - p)/s clipped to +-40, phi(tau) and the upper-tail mass erfc(tau/sqrt 2)/2 at a breakpoint x [h]."""
+    t = max(min((x - p) * inv_s, _TCLIP), -_TCLIP)
+    return t, _phi(t), 0.5 * math.erfc(t * (1.0 / _SQRT2))
+
+
+@numba.njit(cache=True)
+def _std_moments(ta, pa, ca, tb, pb, cb):
+    """M_k = int_ta^tb tau^k phi dtau, k = 0..4, from tau, phi and upper-tail mass at both ends (Zahalak 1981 app. A).
+
+    M_0 = c(ta) - c(tb), M_1 = phi(ta) - phi(tb), M_k = (k - 1) M_(k-2) + ta^(k-1) phi(ta) - tb^(k-1) phi(tb)
+    (crossbridge.md B.6). An infinite end is tau = -+40 with phi = 0 and mass 1 or 0.
+    """
+    m0 = ca - cb
+    m1 = pa - pb
+    m2 = m0 + ta * pa - tb * pb
+    m3 = 2.0 * m1 + ta * ta * pa - tb * tb * pb
+    m4 = 3.0 * m2 + ta * ta * ta * pa - tb * tb * tb * pb
+    return m0, m1, m2, m3, m4
+
+
+@numba.njit(cache=True)
+def _raw_moments(m0, m1, m2, m3, m4, p, s):
+    """J_k = int x^k N(x; p, s^2) dx over the same interval, k = 0..4: binomial expansion of (p + s tau)^k."""
+    s2 = s * s
+    p2 = p * p
+    j1 = p * m0 + s * m1
+    j2 = p2 * m0 + 2.0 * p * s * m1 + s2 * m2
+    j3 = p2 * p * m0 + 3.0 * p2 * s * m1 + 3.0 * p * s2 * m2 + s2 * s * m3
+    j4 = p2 * p2 * m0 + 4.0 * p2 * p * s * m1 + 6.0 * p2 * s2 * m2 + 4.0 * p * s2 * s * m3 + s2 * s2 * m4
+    return m0, j1, j2, j3, j4
+
+
+@numba.njit(cache=True)
+def truncated_moments(alpha, beta, p, sigma):
+    """J_k = int_alpha^beta x^k N(x; p, sigma^2) dx, k = 0..4 [h^k] (Zahalak 1981 appendix A; crossbridge.md B.6).
+
+    alpha = -inf and beta = +inf are allowed; sigma > 0. loss_moments does the same with shared breakpoints.
+    """
+    ta, pa, ca = _end(alpha, p, 1.0 / sigma)
+    tb, pb, cb = _end(beta, p, 1.0 / sigma)
+    m0, m1, m2, m3, m4 = _std_moments(ta, pa, ca, tb, pb, cb)
+    return _raw_moments(m0, m1, m2, m3, m4, p, sigma)
+
+
+@numba.njit(cache=True)
+def gaussian_shape(q0, q1, q2, s0, s1, s2):
+    """Mean p [h] and variance sigma^2 [h^2] of the Gaussian closure, clamped (Zahalak 1981; docs/huxley_dm.md).
+
+    p = Q1/Q0 in [P_MIN, P_MAX], sigma^2 = Q2/Q0 - p^2 in [S2_MIN, S2_MAX]; for Q0 <= Q0_TINY the shape of the
+    attachment source (moments S0, S1, S2) is used.
+    """
+    if q0 > Q0_TINY:
+        p = q1 / q0
+        var = q2 / q0 - p * p
+    else:
+        p = s1 / s0
+        var = s2 / s0 - p * p
+    p = min(max(p, P_MIN), P_MAX)
+    var = min(max(var, S2_MIN), S2_MAX)
+    return p, var
+
+
+@numba.njit(cache=True)
+def _tail(j_l, j_l1, j_l2, c):
+    """int x^l (1 + (x - c)^2) N dx from the truncated moments J_l, J_(l+1), J_(l+2) (A.3 quadratic tails)."""
+    return (1.0 + c * c) * j_l - 2.0 * c * j_l1 + j_l2
+
+
+@numba.njit(cache=True)
+def loss_moments(q0, p, var, f1, g1, g2, g3, eps, tab, nq):
+    """Losses Phi_l = int x^l (f + g) n dx (l = 0, 1, 2) and the detachment flux int g n dx of the Gaussian (A.2, A.3).
+
+    n = Q0 N(x; p, var); units s^-1 h^l times those of Q0. The polynomial pieces exactly (truncated moments with
+    the four breakpoints -eps, eps, 1 - eps, 1 + eps shared), the two cosine blends by the tabulated nq-point
+    Gauss-Legendre rule (`blend_table`).
+    """
+    sigma = math.sqrt(var)
+    inv = 1.0 / sigma
+    t1, p1, c1 = _end(-eps, p, inv)
+    t2, p2, c2 = _end(eps, p, inv)
+    t3, p3, c3 = _end(1.0 - eps, p, inv)
+    t4, p4, c4 = _end(1.0 + eps, p, inv)
+    # x < -eps: k = g = g2 (1 + (x + eps)^2)
+    m0, m1, m2, m3, m4 = _std_moments(-_TCLIP, 0.0, 1.0, t1, p1, c1)
+    j0, j1, j2, j3, j4 = _raw_moments(m0, m1, m2, m3, m4, p, sigma)
+    c = -eps
+    l0 = g2 * _tail(j0, j1, j2, c)
+    l1 = g2 * _tail(j1, j2, j3, c)
+    l2 = g2 * _tail(j2, j3, j4, c)
+    d = l0
+    # x > 1 + eps: k = g = g3 (1 + (x - 1 - eps)^2)
+    m0, m1, m2, m3, m4 = _std_moments(t4, p4, c4, _TCLIP, 0.0, 0.0)
+    j0, j1, j2, j3, j4 = _raw_moments(m0, m1, m2, m3, m4, p, sigma)
+    c = 1.0 + eps
+    tail = g3 * _tail(j0, j1, j2, c)
+    l0 += tail
+    l1 += g3 * _tail(j1, j2, j3, c)
+    l2 += g3 * _tail(j2, j3, j4, c)
+    d += tail
+    # eps <= x <= 1 - eps: k = f1 + g1 (moments up to 2 only)
+    m0 = c2 - c3
+    m1 = p2 - p3
+    m2 = m0 + t2 * p2 - t3 * p3
+    kin = f1 + g1
+    l0 += kin * m0
+    l1 += kin * (p * m0 + sigma * m1)
+    l2 += kin * (p * p * m0 + 2.0 * p * sigma * m1 + var * m2)
+    d += g1 * m0
+    # the two blends: Gauss-Legendre with the tabulated w f, w g
+    if eps > 0.0:
+        for i in range(2 * nq):
+            x = tab[i]
+            z = (x - p) * inv
+            e = _INV_SQRT2PI * inv * math.exp(-0.5 * z * z)
+            wg = tab[4 * nq + i] * e
+            wk = tab[2 * nq + i] * e + wg
+            l0 += wk
+            l1 += wk * x
+            l2 += wk * x * x
+            d += wg
+    return q0 * l0, q0 * l1, q0 * l2, q0 * d
+
+
+@numba.njit(cache=True)
+def moment_rates(q0, q1, q2, a, s0, s1, s2, f1, g1, g2, g3, eps, tab, nq):
+    """Kinetic parts a S_l - Phi_l of dQ_l/dt [h^l/s] and the detachment flux int g n dx (Zahalak 1981; A.2, A.4).
+
+    The full rates add the convection: dQ0 = k0, dQ1 = k1 + u Q0+, dQ2 = k2 + 2 u Q1, Q0+ = max(Q0, 0) (the A.6
+    stiffness uses the same Q0+). a = q f_L; the caller adds u after solving the velocity constraint.
+    """
+    p, var = gaussian_shape(q0, q1, q2, s0, s1, s2)
+    l0, l1, l2, d = loss_moments(q0, p, var, f1, g1, g2, g3, eps, tab, nq)
+    return a * s0 - l0, a * s1 - l1, a * s2 - l2, d
+
+
+@numba.njit(cache=True)
+def full_rates(q, a, u, s, f1, g1, g2, g3, eps, tab, nq, out):
+    """dQ/dt [h^l/s] of the three moments at source factor a and filament velocity u [h/s] into out (Zahalak 1981)."""
+    k0, k1, k2, d = moment_rates(q[0], q[1], q[2], a, s[0], s[1], s[2], f1, g1, g2, g3, eps, tab, nq)
+    out[0] = k0
+    out[1] = k1 + u * max(q[0], 0.0)
+    out[2] = k2 + 2.0 * u * q[1]
+    return d
+
+
+@numba.njit(cache=True)
+def shape_rates(lq0, p, lvar, a, s0, s1, s2, f1, g1, g2, g3, eps, tab, nq):
+    """Kinetic rates of the shape state z = (ln Q0, p, ln sigma^2), K1 = a S1 - Phi1 and int g n dx (docs/huxley_dm.md).
+
+    The moment equations (Zahalak 1981) in the scale-free variables Q0 = e^z0, p = Q1/Q0, sigma^2 = Q2/Q0 - p^2,
+    with r = a/Q0 [s^-1] and E_l = E[x^l (f + g)] over N(p, sigma^2):
+
+        d ln Q0/dt     = r S0 - E0
+        dp/dt          = r (S1 - p S0) - E[(x - p)(f + g)]                      (+ u: the convection only shifts p)
+        d sigma^2/dt   = r int((x - p)^2 - sigma^2) f dx - E[((x - p)^2 - sigma^2)(f + g)]
+
+    Returns (d ln Q0/dt, dp/dt without u, d ln sigma^2/dt, K1 [h/s], int g n dx). The loss expectations use the
+    clamped shape (P_MIN..P_MAX, S2_MIN..S2_MAX) and are centred on it, so they stay bounded and never push p or
+    sigma^2 further out; the source terms use the state itself and pull it back. Q0 > 0 and sigma^2 > 0 by
+    construction.
+    """
+    lq = min(max(lq0, -300.0), 300.0)          # keeps every term finite for any finite state (never reached)
+    q0 = math.exp(lq)
+    r = a * math.exp(-lq)
+    var = math.exp(min(max(lvar, -30.0), 30.0))
+    p = min(max(p, -1e3), 1e3)
+    pe = min(max(p, P_MIN), P_MAX)
+    ve = min(max(var, S2_MIN), S2_MAX)
+    e0, e1, e2, eg = loss_moments(1.0, pe, ve, f1, g1, g2, g3, eps, tab, nq)
+    c1 = e1 - pe * e0
+    c2 = e2 - 2.0 * pe * e1 + (pe * pe - ve) * e0
+    src2 = s2 - 2.0 * p * s1 + (p * p - var) * s0
+    dl0 = r * s0 - e0
+    dp = r * (s1 - p * s0) - c1
+    dlv = (r * src2 - c2) / var
+    k1 = a * s1 - q0 * (e1 + (p - pe) * e0)
+    return dl0, dp, dlv, k1, q0 * eg
+
+
+def shape_from_moments(q):
+    """z = (ln Q0, p, ln sigma^2) from Q = (Q0, Q1, Q2) (Q0 > 0, positive variance)."""
+    p = q[1] / q[0]
+    return np.array([math.log(q[0]), p, math.log(q[2] / q[0] - p * p)])
+
+
+def moments_from_shape(z):
+    """Q = (Q0, Q0 p, Q0 (sigma^2 + p^2)) from z = (ln Q0, p, ln sigma^2)."""
+    q0 = math.exp(z[0])
+    return np.array([q0, q0 * z[1], q0 * (math.exp(z[2]) + z[1] ** 2)])
+
+
+# --------------------------------------------------------------------------------------------
+# steady states (scipy): isometric (u = 0) and constant velocity
+
+
+class DMRates:
+    """Rates, source constants and the blend table of one DM model (setup-time helper, not used in kernels)."""
+
+    def __init__(self, f1=943.0, g1=0.0, g2=3023.0, g3=1382.0, eps=0.05, sf=130.0, nq=6):
+        self.f1, self.g1, self.g2, self.g3, self.eps, self.sf, self.nq = (
+            float(f1), float(g1), float(g2), float(g3), float(eps), float(sf), int(nq))
+        self.tab = blend_table(self.f1, self.g1, self.g2, self.g3, self.eps, self.nq)
+        self.s = source_moments(self.f1, self.eps)
+
+    @classmethod
+    def from_config(cls, hc):
+        """From a HuxleyConfig (the [huxley] section)."""
+        return cls(hc.f1, hc.g1, hc.g2, hc.g3, hc.eps, hc.sf, hc.dm_quadrature)
+
+    def rates(self, q, a, u):
+        """dQ/dt [h^l/s] (array of 3) of the moments Q at a and u [h/s] (the moment equations as written)."""
+        out = np.empty(3)
+        full_rates(np.asarray(q, float), float(a), float(u), self.s, self.f1, self.g1, self.g2, self.g3, self.eps,
+                   self.tab, self.nq, out)
+        return out
+
+    def shape_rates(self, z, a, u):
+        """dz/dt of the shape state z = (ln Q0, p, ln sigma^2) at a and u [h/s] (what the kernel integrates)."""
+        dl0, dp, dlv, _, _ = shape_rates(float(z[0]), float(z[1]), float(z[2]), float(a), self.s[0], self.s[1],
+                                         self.s[2], self.f1, self.g1, self.g2, self.g3, self.eps, self.tab, self.nq)
+        return np.array([dl0, dp + u, dlv])
+
+
+def _polish(u, dm, z, iters=4):
+    """Newton iterations on dz/dt = 0 (a = 1) with a central finite-difference Jacobian."""
+    for _ in range(iters):
+        r = dm.shape_rates(z, 1.0, u)
+        jac = np.empty((3, 3))
+        for j in range(3):
+            e = np.zeros(3)
+            e[j] = 1e-7
+            jac[:, j] = (dm.shape_rates(z + e, 1.0, u) - dm.shape_rates(z - e, 1.0, u)) / 2e-7
+        z = z - np.linalg.solve(jac, r)
+    return z
+
+
+def steady_shape(u, dm: DMRates, guess=None):
+    """The DM steady state z = (ln Q0, p, ln sigma^2) at constant u [h/s] and a = 1 (docs/huxley_dm.md).
+
+    The shape ODE is integrated from `guess` (default: the true isometric block) with scipy's Radau for 50 ms
+    (> 40 of its slowest time constants) and Newton-polished; raises RuntimeError unless |dz/dt| < 1e-10 s^-1 h.
+    """
+    from scipy.integrate import solve_ivp
+
+    if guess is None:
+        guess = shape_from_moments(true_iso_moments(dm.f1, dm.g1, dm.g2, dm.g3, dm.eps))
+    sol = solve_ivp(lambda t, y: dm.shape_rates(y, 1.0, u), (0.0, 0.05), np.asarray(guess, float), method="Radau",
+                    rtol=1e-10, atol=1e-13)
+    z = _polish(u, dm, sol.y[:, -1])
+    res = np.abs(dm.shape_rates(z, 1.0, u)).max()
+    if not (np.all(np.isfinite(z)) and res < 1e-10):
+        raise RuntimeError(f"no DM steady state at u = {u} h/s (residual {res:.3g})")
+    return z
+
+
+def steady_moments(u, dm: DMRates, a=1.0, guess=None):
+    """The DM steady moments Q (3,) at constant u [h/s]: 0 = l u Q_(l-1) + a S_l - Phi_l (linear in a)."""
+    return a * moments_from_shape(steady_shape(u, dm, None if guess is None else shape_from_moments(guess)))
+
+
+def isometric_moments(dm: DMRates):
+    """The DM isometric steady state Q_iso at a = 1 (u = 0); not the moments of the true f/(f+g) block."""
+    return steady_moments(0.0, dm)
+
+
+def dm_steady_fv(v, dm: DMRates):
+    """Steady DM force F/F0 = Q1(u)/Q1_iso at constant v [lceopt/s] (u = sf v), a = 1, normalised by its own Q_iso."""
+    va = np.atleast_1d(np.asarray(v, float))
+    qiso = isometric_moments(dm)
+    out = np.empty(va.size)
+    for i in range(va.size):
+        out[i] = steady_moments(dm.sf * va[i], dm, guess=qiso)[1] / qiso[1]
+    return out if np.ndim(v) else float(out[0])
