@@ -99,6 +99,86 @@ def cmd_fit_fv(args) -> int:
     return 0
 
 
+def _overrides(pairs) -> dict:
+    """Parse --set key=value items (values as TOML, bare words as strings)."""
+    from .config import parse_value
+    out = {}
+    for item in pairs or ():
+        key, sep, text = item.partition("=")
+        if not sep or not key.strip():
+            raise JumpoptError(f"--set: expected key=value, got {item!r}")
+        out[key.strip()] = parse_value(text.strip())
+    return out
+
+
+def _resume_command(args) -> str:
+    """The command line that resumes this optimisation."""
+    import shlex
+    argv = ["jumpopt", "optimize", str(args.config)]
+    for item in args.set or ():
+        argv += ["--set", item]
+    for flag, value in (("--name", args.name), ("--runs-dir", args.runs_dir), ("--executor", args.executor),
+                        ("--workers", args.workers), ("--scheduler", args.scheduler)):
+        if value is not None:
+            argv += [flag, str(value)]
+    if args.no_progress:
+        argv.append("--no-progress")
+    return shlex.join(argv + ["--resume"])
+
+
+def _print_optimize_summary(summary: dict) -> None:
+    """Human-readable summary of an optimisation."""
+    from .config import MUSCLES
+    best = summary["best"]
+    print(f"run dir       {summary['run_dir']}  (config_hash {summary['config_hash']})")
+    print(f"stopped       {summary['stop_reason']} after {summary['generations']} generations, "
+          f"{summary['simulations']} simulations ({summary['cache_hits']} cache hits)")
+    if best:
+        print(f"best height   {best['height']:.6f} m  ({best['status']}, found in generation {best['found_in_generation']})")
+        print("switch times  " + "  ".join(f"{m} {best['switch_times'][m]:.4f}" for m in MUSCLES) + "  s")
+        print(f"take-off      {best['takeoff_time']:.6f} s  (push-off {best['pushoff_from_switch']:.4f} s from the "
+              f"first switch, {best['pushoff_from_motion']:.4f} s from motion onset)")
+    rate = summary["simulations_per_second"]
+    print(f"wall time     {summary['wall_seconds']:.1f} s  ({summary['new_simulations']} new simulations, "
+          f"{rate or 0:.0f}/s on {summary['workers']} {summary['executor']} worker(s))")
+
+
+def cmd_optimize(args) -> int:
+    """jumpopt optimize: run (or resume) the GA of a config in its run directory."""
+    from .config import load_config, with_overrides
+    from .runner import RunDir, RunInterrupted, optimize, run_path
+    config = load_config(args.config)
+    overrides = _overrides(args.set)
+    for key, value in (("run.name", args.name), ("run.runs_dir", args.runs_dir), ("run.workers", args.workers),
+                       ("run.scheduler", args.scheduler)):
+        if value is not None:
+            overrides[key] = value
+    if args.executor is not None:
+        overrides["run.executor"] = args.executor
+    elif args.scheduler:
+        overrides["run.executor"] = "dask"
+    if args.no_progress:
+        overrides["run.progress"] = False
+    if overrides:
+        config = with_overrides(config, overrides)
+    try:
+        summary = optimize(config, resume=args.resume)
+    except KeyboardInterrupt as exc:
+        path = exc.run_dir if isinstance(exc, RunInterrupted) else run_path(config)
+        if RunDir(path).stored_hash() is None:
+            print("jumpopt: interrupted before the run started; nothing was written", file=sys.stderr)
+        else:
+            done = RunDir(path).committed_generations()
+            print(f"jumpopt: interrupted; {path} holds {done} complete generation(s). Resume with:\n"
+                  f"  {_resume_command(args)}", file=sys.stderr)
+        return 130
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        _print_optimize_summary(summary)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with all sub-commands."""
     parser = _Parser(prog="jumpopt", description="Squat-jump simulation and optimisation.")
@@ -124,6 +204,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--v-max", type=float, default=8.0, help="highest velocity (lce_opt/s)")
     p.add_argument("--n-points", type=int, default=41, help="number of velocities")
     p.set_defaults(func=cmd_fit_fv)
+
+    p = sub.add_parser("optimize", help="find the switch times of the highest jump (GA); resumable")
+    p.add_argument("config", help="experiment config (TOML) with a [ga] section")
+    p.add_argument("--workers", type=int, help="worker processes (run.workers; 0: all CPUs)")
+    p.add_argument("--executor", help="serial, process or dask (run.executor)")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler address (run.scheduler; implies dask)")
+    p.add_argument("--resume", action="store_true", help="continue the run in the run directory")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a config field, e.g. ga.seed=3")
+    p.add_argument("--name", help="run directory name (run.name; default: the config's name)")
+    p.add_argument("--runs-dir", help="folder of run directories (run.runs_dir; default: runs)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    p.set_defaults(func=cmd_optimize)
     return parser
 
 

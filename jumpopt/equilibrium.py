@@ -18,7 +18,7 @@ from .config import Config
 from .errors import ConfigError
 from .model import activation as act
 from .model import params as P
-from .model.geometry import moment_arms, mtc_length, relative_angles
+from .model.geometry import mtc_kinematics, mtc_length
 from .model.hill import force_length
 from .model.skeleton import chain_coefficients, com_state, segment_com
 from .model.tendon import spring_force
@@ -63,10 +63,7 @@ def equilibrium_state(config: Config, arrays: P.ModelArrays) -> InitialState:
     phi = np.array(ic.phi if ic.phi is not None else arrays.squat_phi, float)
     if ic.com_over_toe:
         phi[0] = com_over_toe_phi1(phi, sp)
-    a0, a1, a2 = P.mtc_coefficients(mp)
-    rel = relative_angles(phi)
-    lmtc = mtc_length(rel, a0, a1, a2)
-    r = moment_arms(rel, a1, a2)
+    lmtc, _, r = mtc_kinematics(phi, np.zeros(4), mp)
     m_req = required_moments(phi, sp)
     fb = ic.biarticular_force
     f = np.zeros(6)
@@ -116,8 +113,7 @@ def explicit_state(config: Config, arrays: P.ModelArrays) -> InitialState:
     phi = np.array(ic.phi, float)
     lcerel = np.array(ic.lcerel, float)
     gamma = np.array(ic.gamma, float)
-    a0, a1, a2 = P.mtc_coefficients(mp)
-    lmtc = mtc_length(relative_angles(phi), a0, a1, a2)
+    lmtc = mtc_length(phi, mp)
     fse = np.array([spring_force(lmtc[m] - lcerel[m] * mp[m, P.MP_LCEOPT], mp[m, P.MP_LSE0], mp[m, P.MP_KSE])
                     for m in range(6)])
     if ip[P.IP_ACTIVATION] == P.ACT_LEMAIRE:

@@ -14,7 +14,7 @@ from jumpopt.model import params as P
 from jumpopt.model.tendon import spring_force
 from jumpopt.simulate import ce_hill
 from jumpopt.simulate.body import activation_rates, active_state, muscle_geometry, skeleton_rates
-from jumpopt.simulate.layout import ADVANCE_SIG, RHS_SIG, W_EXTRA, W_FCE, W_FPE, W_FSE, W_LCEREL, Y_CE
+from jumpopt.simulate.layout import ADVANCE_SIG, RHS_SIG, W_EXTRA, W_FCE, W_FPE, W_FSE, W_LCEREL, Y_CE, Y_WORK
 from jumpopt.simulate.registry import CEModel, CESetup
 
 TAU = 0.01   # s
@@ -32,6 +32,7 @@ def rigid_rhs(t, y, z, stim, sp, mp, cp, ip, dy, w):
         fse[m] = spring_force(lmtc[m] - lce, mp[m, P.MP_LSE0], mp[m, P.MP_KSE])
         fpe = spring_force(lce, mp[m, P.MP_LPE0], mp[m, P.MP_KPE])
         dy[Y_CE + m] = 0.0
+        dy[Y_WORK + m] = 0.0           # no length change, no CE work
         w[W_LCEREL + m] = lcerel[m]
         w[W_FSE + m] = fse[m]
         w[W_FPE + m] = fpe
@@ -80,8 +81,8 @@ def filtered_advance(t0, y0, t1, y1, z, z_new, stim, sp, mp, cp, ip):
 
 def filtered_setup(config, arrays, init):
     """Hill states plus z = the MTC lengths at rest and a zero call counter."""
-    from jumpopt.model.geometry import mtc_length, relative_angles
-    lmtc = mtc_length(relative_angles(init.phi), *P.mtc_coefficients(arrays.mp))
+    from jumpopt.model.geometry import mtc_length
+    lmtc = mtc_length(init.phi, arrays.mp)
     return CESetup(np.zeros(0), np.asarray(init.lcerel, float).copy(), np.append(lmtc, 0.0),
                    extra_columns=(("lmtc_filtered", W_EXTRA),))
 

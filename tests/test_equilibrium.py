@@ -5,7 +5,7 @@ import pytest
 from jumpopt.config import with_overrides
 from jumpopt.equilibrium import equilibrium_state, required_moments
 from jumpopt.model import params as P
-from jumpopt.model.geometry import mtc_length, relative_angles
+from jumpopt.model.geometry import mtc_length
 from jumpopt.model.skeleton import chain_coefficients, com_state
 from jumpopt.simulate import Simulator
 from jumpopt.simulate import layout as L
@@ -35,7 +35,7 @@ def test_set_a_numbers(hill_config):
     arr = P.build_model_arrays(hill_config)
     st = equilibrium_state(hill_config, arr)
     printed(st.fse, [2059.013, 100, 3475.540, 100, 1849.922, 100], 3)
-    lmtc = mtc_length(relative_angles(st.phi), *P.mtc_coefficients(arr.mp))
+    lmtc = mtc_length(st.phi, arr.mp)
     printed(lmtc - st.lcerel * arr.mp[:, P.MP_LCEOPT] - arr.mp[:, P.MP_LSE0],
             [0.004781, 0.002379, 0.003977, 0.002483, 0.003650, 0.002340], 6)
     printed(st.lcerel, [1.144623, 1.121295, 1.319954, 1.038709, 1.084194, 1.297901], 6)
@@ -53,7 +53,7 @@ def test_set_a_numbers(hill_config):
 def test_posture_numbers(hill_config, wong_config):
     """MTC lengths, required moments (§3 table), squat COM and standing heights (§8.4)."""
     arr = P.build_model_arrays(hill_config)
-    lmtc = mtc_length(relative_angles(arr.squat_phi), *P.mtc_coefficients(arr.mp))
+    lmtc = mtc_length(arr.squat_phi, arr.mp)
     printed(lmtc, [0.303332, 0.440133, 0.286733, 0.426618, 0.370488, 0.507322], 6)
     printed(required_moments(arr.squat_phi, arr.sp), [-1.691, 84.679, -146.231, 118.895], 3)
     l, d, m, _, _ = P.skeleton_arrays(arr.sp)
@@ -62,7 +62,7 @@ def test_posture_numbers(hill_config, wong_config):
     printed([arr.standing_height], [1.0808], 4)
     cfg_b = set_b_equilibrium(wong_config)
     arr_b = P.build_model_arrays(cfg_b)
-    lmtc_b = mtc_length(relative_angles(arr_b.squat_phi), *P.mtc_coefficients(arr_b.mp))
+    lmtc_b = mtc_length(arr_b.squat_phi, arr_b.mp)
     printed(lmtc_b, [0.312675, 0.450086, 0.284831, 0.427203, 0.366083, 0.503028], 6)
     printed(required_moments(arr_b.squat_phi, arr_b.sp), [-0.0078, 107.930, -118.177, 116.921], 3)
     printed([arr_b.standing_height], [1.0303], 4)

@@ -1,10 +1,13 @@
 """Muscle-skeleton interaction: MTC length polynomials, moment arms, joint moments (model.md §3).
 
-Source: van Soest & Bobbert (1993) polynomials, coefficients from muspar.dat rows 20-31.
-Joints j = ankle, knee, hip (no muscle crosses the toe); relative angles phi_rel in rad; lengths in m.
+Source: van Soest & Bobbert (1993) polynomials, coefficients from muspar.dat rows 20-31 (columns
+MP_A0, MP_A1, MP_A2 of the muscle matrix mp, one per joint ankle, knee, hip; no muscle crosses the
+toe). Relative joint angles phi_rel_j = phi_(j+1) - phi_j in rad; lengths in m.
 """
 import numpy as np
 from numba import njit
+
+from .params import MP_A0, MP_A1, MP_A2
 
 
 @njit(cache=True)
@@ -17,40 +20,35 @@ def relative_angles(phi):
 
 
 @njit(cache=True)
-def relative_velocities(phid):
-    """(ankle, knee, hip) relative joint angular velocities (rad/s)."""
-    return relative_angles(phid)
+def mtc_kinematics(phi, phid, mp):
+    """MTC lengths L_m (m), velocities dL_m/dt (m/s) and moment arms r_jm (3x6, m/rad), §3.1-3.2.
 
-
-@njit(cache=True)
-def mtc_length(rel, a0, a1, a2):
-    """L_m = sum_j a0_jm + a1_jm phi_rel_j + a2_jm phi_rel_j^2 (m); a* are (3 joints, 6 muscles), §3.1."""
-    n = a0.shape[1]
-    out = np.zeros(n)
+    L_m = sum_j a0_jm + a1_jm phi_rel_j + a2_jm phi_rel_j^2;  r_jm = dL_m/dphi_rel_j = a1_jm + 2 a2_jm phi_rel_j;
+    dL_m/dt = sum_j r_jm dphi_rel_j/dt.
+    """
+    n = mp.shape[0]
+    lmtc = np.zeros(n)
+    vmtc = np.zeros(n)
+    r = np.empty((3, n))
     for j in range(3):
+        rel = phi[j + 1] - phi[j]
+        rel_d = phid[j + 1] - phid[j]
         for m in range(n):
-            out[m] += a0[j, m] + a1[j, m] * rel[j] + a2[j, m] * rel[j] ** 2
-    return out
+            a1, a2 = mp[m, MP_A1 + j], mp[m, MP_A2 + j]
+            r[j, m] = a1 + 2.0 * a2 * rel
+            lmtc[m] += mp[m, MP_A0 + j] + (a1 + a2 * rel) * rel
+            vmtc[m] += r[j, m] * rel_d
+    return lmtc, vmtc, r
 
 
-@njit(cache=True)
-def moment_arms(rel, a1, a2):
-    """r_jm = dL_m/dphi_rel_j = a1_jm + 2 a2_jm phi_rel_j (m/rad), §3.2."""
-    r = np.empty(a1.shape)
-    for j in range(3):
-        for m in range(a1.shape[1]):
-            r[j, m] = a1[j, m] + 2.0 * a2[j, m] * rel[j]
-    return r
+def mtc_length(phi, mp):
+    """MTC lengths (m) at segment angles phi (rad)."""
+    return mtc_kinematics(np.asarray(phi, float), np.zeros(4), mp)[0]
 
 
-@njit(cache=True)
-def mtc_velocity(r, rel_d):
-    """dL_m/dt = sum_j r_jm dphi_rel_j/dt (m/s), §3.2."""
-    out = np.zeros(r.shape[1])
-    for j in range(3):
-        for m in range(r.shape[1]):
-            out[m] += r[j, m] * rel_d[j]
-    return out
+def moment_arms(phi, mp):
+    """Moment arms r_jm (3x6, m/rad) at segment angles phi (rad)."""
+    return mtc_kinematics(np.asarray(phi, float), np.zeros(4), mp)[2]
 
 
 @njit(cache=True)

@@ -117,12 +117,6 @@ def build_model_arrays(config: Config) -> ModelArrays:
     return ModelArrays(sp, mp, ip, standing_com_height(sp), np.asarray(seg["squat_phi"], float))
 
 
-def mtc_coefficients(mp):
-    """The (3 joints x 6 muscles) arrays a0, a1, a2 of the MTC length polynomials."""
-    return (np.ascontiguousarray(mp[:, MP_A0:MP_A0 + 3].T), np.ascontiguousarray(mp[:, MP_A1:MP_A1 + 3].T),
-            np.ascontiguousarray(mp[:, MP_A2:MP_A2 + 3].T))
-
-
 def skeleton_arrays(sp):
     """(l, d, m, inertia, g) views of the skeleton vector."""
     return (sp[SP_L:SP_L + 4], sp[SP_D:SP_D + 4], sp[SP_M:SP_M + 4], sp[SP_I:SP_I + 4], sp[SP_G])

@@ -8,7 +8,7 @@ from numba import njit
 
 from ..model import activation as act
 from ..model import params as P
-from ..model.geometry import joint_moments, moment_arms, mtc_length, mtc_velocity, relative_angles
+from ..model.geometry import joint_moments, mtc_kinematics
 from ..model.skeleton import com_kinematics, heel_moment, segment_accelerations
 from .layout import (W_COMVX, W_COMVY, W_COMX, W_COMY, W_FX, W_FY, W_LMTC, W_MOM, W_Q, W_STIM, Y_GAMMA, Y_PHI,
                      Y_PHID)
@@ -17,14 +17,7 @@ from .layout import (W_COMVX, W_COMVY, W_COMX, W_COMY, W_FX, W_FY, W_LMTC, W_MOM
 @njit(cache=True)
 def muscle_geometry(y, mp):
     """MTC lengths (m), MTC velocities (m/s) and moment arms (3x6, m/rad) from the skeleton state."""
-    phi = y[Y_PHI:Y_PHI + 4]
-    phid = y[Y_PHID:Y_PHID + 4]
-    a0 = mp[:, P.MP_A0:P.MP_A0 + 3].T
-    a1 = mp[:, P.MP_A1:P.MP_A1 + 3].T
-    a2 = mp[:, P.MP_A2:P.MP_A2 + 3].T
-    rel = relative_angles(phi)
-    r = moment_arms(rel, a1, a2)
-    return mtc_length(rel, a0, a1, a2), mtc_velocity(r, relative_angles(phid)), r
+    return mtc_kinematics(y[Y_PHI:Y_PHI + 4], y[Y_PHID:Y_PHID + 4], mp)
 
 
 @njit(cache=True)

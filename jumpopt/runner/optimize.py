@@ -1,0 +1,252 @@
+"""`optimize`: the GA of a config, evaluated on an executor, logged to its run directory, resumable.
+
+Glue only: the GA (`jumpopt.ga`) knows nothing of muscles, the evaluator nothing of bits, the
+executor nothing of either; this module connects them and hands every write to `RunDir`.
+
+Resume: the checkpoint restores the GA (population, best, bit-generator state) and the controller
+state (counters, best history); the memo and the per-genome diagnostics are rebuilt from the
+committed evaluation files. `jumpopt.ga.run` is then called with the same arguments, so every later
+generation, log row and stop is the same as in an uninterrupted run.
+"""
+from __future__ import annotations
+
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from ..config import MUSCLES, Config, config_hash, load_config
+from ..errors import RunDirError
+from ..ga import ControllerState, GeneticAlgorithm, genome_keys, run as run_ga
+from .evaluator import RESULT_FIELDS, Evaluator
+from .executors import Pool, pool_from_config
+from .rundir import (CHECKPOINT_VERSION, EVALUATION_COLUMNS, GENERATION_COLUMNS, GENERATION_TIMING_COLUMNS,
+                     SWITCH_COLUMNS, TIMING_COLUMNS, BackgroundWriter, RunDir)
+
+DIAGNOSTICS = tuple(f for f in RESULT_FIELDS if f != "fitness")
+
+
+class RunInterrupted(KeyboardInterrupt):
+    """Ctrl-C during `optimize`: the run directory holds a resumable run at `generations`."""
+
+    def __init__(self, run_dir: Path, generations: int):
+        super().__init__(f"{run_dir}: interrupted after {generations} generations")
+        self.run_dir = Path(run_dir)
+        self.generations = generations
+
+
+def make_ga(config: Config) -> GeneticAlgorithm:
+    """A fresh GA of the config's [ga] section over the six switch-time bounds."""
+    g = config.ga
+    lo, hi = g.bounds()
+    return GeneticAlgorithm(lo, hi, seed=g.seed, bits=g.bits, population_size=g.population, coding=g.coding,
+                            n_elite=g.n_elite, tournament_size=g.tournament_size, crossover=g.crossover,
+                            crossover_rate=g.crossover_rate, mutation_rate=g.mutation_rate)
+
+
+def _budgets(config: Config) -> dict:
+    """The controller's stopping arguments (0 in the config = no limit)."""
+    g = config.ga
+    return {"max_generations": g.max_generations or None, "max_evaluations": g.max_evaluations or None,
+            "stall_generations": g.stall_generations or None, "stall_tol": g.stall_tol}
+
+
+def _restore(rd: RunDir, config: Config, ga_fresh: GeneticAlgorithm):
+    """GA, controller state, diagnostics memo and summary rows from the run directory's checkpoint."""
+    ck = rd.read_checkpoint()
+    if ck is None:
+        return ga_fresh, None, {}, []
+    if ck["config_hash"] != config_hash(config):
+        raise RunDirError(f"{rd.checkpoint_file}: belongs to config {ck['config_hash']}, not {config_hash(config)}")
+    ga = GeneticAlgorithm.from_state(ck["ga"])
+    if ga.config() != ga_fresh.config():
+        raise RunDirError(f"{rd.checkpoint_file}: its GA settings differ from the config's [ga] section")
+    n = int(ck["generations"])
+    ev = rd.read_evaluations(n)
+    first = ev[~ev["cache_hit"].astype(bool)]
+    memo = dict(zip(first["genome"], first["fitness"].astype(float)))
+    if len(memo) != ck["memo_size"] or len(first) != len(memo):
+        raise RunDirError(f"{rd.evaluations_dir}: holds {len(first)} simulations of {len(memo)} genomes, "
+                          f"the checkpoint counts {ck['memo_size']}")
+    diag = {k: dict(zip(DIAGNOSTICS, row)) for k, *row in
+            zip(first["genome"], *(first[c].tolist() for c in DIAGNOSTICS))}
+    state = ControllerState.from_dict(ck["controller"], memo=memo)
+    gens = rd.read_generations(n).to_dict("records")
+    return ga, state, diag, gens
+
+
+def _float(v) -> float | None:
+    """JSON-safe float (None for non-finite)."""
+    v = float(v)
+    return v if math.isfinite(v) else None
+
+
+class _Logger:
+    """The per-generation callback: log rows, summary, checkpoint, best, progress bar."""
+
+    def __init__(self, rd: RunDir, config: Config, diag: dict, gens: list, progress, writer: BackgroundWriter):
+        self.rd, self.config, self.diag, self.gens, self.bar, self.writer = rd, config, diag, gens, progress, writer
+        self.hash = config_hash(config)
+        self.last_records: list = []
+        self.t_last = time.perf_counter()
+        self.t0 = self.t_last
+        self.new_simulations = 0
+
+    def evaluate(self, pool: Pool):
+        """The controller's evaluate: switch times (n, 6) -> fitness (n,), keeping the records."""
+        def evaluate(x):
+            self.last_records = pool.map([tuple(float(t) for t in row) for row in x])
+            return [r["fitness"] for r in self.last_records]
+        return evaluate
+
+    def __call__(self, report) -> None:
+        g = report.generation
+        keys = genome_keys(report.genomes)
+        misses = np.flatnonzero(~report.cache_hit)
+        records = self.last_records if misses.size else []
+        if len(records) != misses.size:
+            raise RuntimeError(f"generation {g}: {misses.size} simulations but {len(records)} records")
+        seconds = np.full(len(keys), np.nan)
+        worker = [""] * len(keys)
+        for row, rec in zip(misses.tolist(), records):
+            self.diag[keys[row]] = {k: rec[k] for k in DIAGNOSTICS}
+            seconds[row] = rec["seconds"]
+            worker[row] = rec["worker"]
+        self.last_records = []
+        cols = {"generation": np.full(len(keys), g, dtype=np.int64), "index": np.arange(len(keys), dtype=np.int64),
+                "genome": keys}
+        for j, c in enumerate(SWITCH_COLUMNS):
+            cols[c] = report.x[:, j]
+        cols["fitness"] = report.fitness
+        for c in DIAGNOSTICS:
+            cols[c] = [self.diag[k][c] for k in keys]
+        cols["cache_hit"] = report.cache_hit.astype(bool)
+        cols["seconds"] = seconds
+        cols["worker"] = worker
+        frame = pd.DataFrame(cols, columns=list(EVALUATION_COLUMNS + TIMING_COLUMNS))
+        self.writer.submit(self.rd.write_generation, g, frame)
+
+        now = time.perf_counter()
+        f = report.fitness
+        self.gens.append({
+            "generation": g, "best": report.best.fitness, "best_genome": genome_keys(report.best.genome[None])[0],
+            "generation_best": float(f.max()), "mean": float(f.mean()), "std": float(f.std()),
+            "simulations": report.new_evaluations, "simulations_total": report.evaluations,
+            "cache_hits": int(report.cache_hit.sum()), "failures": int(sum(s != "ok" for s in cols["status"])),
+            "wall_seconds": now - self.t_last})
+        self.t_last = now
+        self.new_simulations += report.new_evaluations
+        self.writer.submit(self.rd.write_generations,
+                           pd.DataFrame(self.gens, columns=list(GENERATION_COLUMNS + GENERATION_TIMING_COLUMNS)))
+        self.writer.submit(self.rd.write_checkpoint, self.checkpoint(report.ga, report.state))
+        self.writer.submit(self.rd.write_best, self.best(report.ga, report.state))
+        if self.bar is not None:
+            self.bar.set_postfix_str(f"gen {g}  best {report.best.fitness:.5f} m  "
+                                     f"{self.new_simulations / max(now - self.t0, 1e-9):.0f} sim/s", refresh=False)
+            self.bar.update(report.new_evaluations if self.bar.unit == "sim" else 1)
+
+    def checkpoint(self, ga, state) -> dict:
+        """The checkpoint data: GA state, controller state (memo in the logs) and the memo size."""
+        return {"version": CHECKPOINT_VERSION, "config_hash": self.hash, "generations": state.generations,
+                "ga": ga.state_dict(), "controller": state.to_dict(include_memo=False),
+                "memo": "evaluations/*.parquet rows with cache_hit false", "memo_size": len(state.memo),
+                "stop_reason": state.stop_reason}
+
+    def best(self, ga, state) -> dict:
+        """best.json: the best genome, its switch times and diagnostics, and where the run stands."""
+        b = ga.best
+        if b is None:
+            return {}
+        key = genome_keys(b.genome[None])[0]
+        found = next((r["generation"] for r in self.gens if r["best_genome"] == key), None)
+        d = self.diag[key]
+        return {"config_hash": self.hash, "genome": key,
+                "switch_times": dict(zip(MUSCLES, (float(t) for t in b.x))), "fitness": _float(b.fitness),
+                **{k: (d[k] if k == "status" else _float(d[k])) for k in DIAGNOSTICS},
+                "found_in_generation": found, "generations": state.generations, "simulations": state.evaluations,
+                "cache_hits": state.cache_hits, "stop_reason": state.stop_reason}
+
+
+def _progress_bar(config: Config, state: ControllerState | None, enabled: bool):
+    """A tqdm bar on stderr over simulations (with a simulation budget) or generations."""
+    if not enabled:
+        return None
+    from tqdm.auto import tqdm
+    g = config.ga
+    if g.max_evaluations:
+        total, unit, initial = g.max_evaluations, "sim", (state.evaluations if state else 0)
+    else:
+        total, unit, initial = (g.max_generations or None), "gen", (state.generations if state else 0)
+    return tqdm(total=total, initial=initial, unit=unit, file=sys.stderr, dynamic_ncols=True,
+                desc=config.run.name or config.name, mininterval=0.5)
+
+
+def _open_pool(executor, evaluator, config: Config) -> tuple[Pool, bool]:
+    """(pool, owned): from a Pool, a concurrent.futures.Executor, a kind name, or the config's [run]."""
+    import concurrent.futures as cf
+    if isinstance(executor, Pool):
+        return executor, False
+    if isinstance(executor, cf.Executor):
+        workers = getattr(executor, "_max_workers", 1) or 1
+        return Pool(evaluator, executor, workers, config.run.chunksize, 0), False
+    return pool_from_config(evaluator, config.run, executor), True
+
+
+def optimize(config, *, executor=None, resume: bool = False, evaluator=None, progress: bool | None = None,
+             run_dir=None) -> dict:
+    """Run (or, with resume, continue) the GA of config in its run directory; return the summary.
+
+    config : a Config or a TOML path. executor : None (the config's run.executor), "serial",
+    "process", "dask", a `Pool`, or any concurrent.futures.Executor (the last two are not closed).
+    evaluator : picklable callable switch times -> dict (default `Evaluator(config)`).
+    progress : tqdm bar on stderr (default run.progress). run_dir : overrides run.runs_dir/run.name.
+    Ctrl-C raises `RunInterrupted` (a KeyboardInterrupt) with the run left resumable.
+    """
+    if not isinstance(config, Config):
+        config = load_config(config)
+    t_start = time.perf_counter()
+    rd = RunDir.open(config, resume=resume, path=run_dir)      # checks only; nothing written yet
+    ga, state, diag, gens = _restore(rd, config, make_ga(config)) if resume else (make_ga(config), None, {}, [])
+    resumed_from = state.generations if state is not None else (0 if resume else None)
+    evaluator = evaluator if evaluator is not None else Evaluator(config)
+    pool, owned = _open_pool(executor, evaluator, config)     # may fail: then nothing was written
+    writer = None
+    try:
+        if rd.stored_hash() is None:
+            rd.create(config)
+        else:
+            rd.remove_temporary()   # litter of writes cut short by a kill (never a committed file)
+        writer = BackgroundWriter()
+        bar = _progress_bar(config, state, config.run.progress if progress is None else progress)
+        logger = _Logger(rd, config, diag, gens, bar, writer)
+        try:
+            result = run_ga(ga, logger.evaluate(pool), callback=logger, state=state, **_budgets(config))
+        finally:
+            if bar is not None:
+                bar.close()
+            writer.close()   # every queued write lands (or its error is raised) before we go on
+    except KeyboardInterrupt:
+        raise RunInterrupted(rd.path, rd.committed_generations()) from None
+    finally:
+        if owned:
+            pool.close()
+
+    # the end: final checkpoint (with the stop reason), best.json, the best jump's trajectory
+    rd.write_checkpoint(logger.checkpoint(ga, result.state))
+    best = logger.best(ga, result.state)
+    rd.write_best(best)
+    if result.best is not None:
+        traj = Evaluator(config).simulator().run(result.best.x, record=True).trajectory
+        if traj is not None:
+            rd.write_trajectory(traj)
+    wall = time.perf_counter() - t_start
+    return {"run_dir": str(rd.path), "config_hash": config_hash(config), "resumed_from": resumed_from,
+            "generations": result.generations, "simulations": result.evaluations,
+            "cache_hits": result.state.cache_hits, "stop_reason": result.stop_reason,
+            "executor": pool.kind, "workers": pool.workers, "worker_restarts": pool.restarts,
+            "wall_seconds": wall, "new_simulations": logger.new_simulations,
+            "simulations_per_second": logger.new_simulations / wall if wall > 0 else None,
+            "best": best}

@@ -1,0 +1,132 @@
+"""Helpers of the run-layer tests: tiny configs, injectable evaluators that die, run comparisons.
+
+Importable by worker processes (spawned process-pool and Dask workers get the parent's sys.path).
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from pathlib import Path
+
+import pandas as pd
+
+from jumpopt.config import load_config, with_overrides
+from jumpopt.runner import GENERATION_TIMING_COLUMNS, TIMING_COLUMNS, Evaluator
+from jumpopt.runner.rundir import RunDir
+
+ROOT = Path(__file__).resolve().parents[1]
+HILL = ROOT / "configs" / "hill.toml"
+
+# A tiny GA: 12 individuals, 6 generations (about 60 simulations, a few seconds serially).
+TINY = {"ga.population": 12, "ga.n_elite": 2, "ga.max_generations": 6, "ga.stall_generations": 0,
+        "ga.seed": 7, "run.progress": False, "run.executor": "serial"}
+
+
+def tiny_config(runs_dir, name="tiny", **overrides):
+    """configs/hill.toml with the TINY GA, run in runs_dir/name."""
+    ov = dict(TINY, **{"run.runs_dir": str(runs_dir), "run.name": name})
+    ov.update({k.replace("__", "."): v for k, v in overrides.items()})
+    return with_overrides(load_config(HILL), ov)
+
+
+def tiny_toml(path, **ga) -> Path:
+    """A TOML file with configs/hill.toml's content and a tiny [ga] section (ga overrides by keyword)."""
+    values = {"population": 12, "n_elite": 2, "max_generations": 6, "stall_generations": 0, "seed": 7}
+    values.update(ga)
+    text = HILL.read_text() + "\n[ga]\n" + "".join(f"{k} = {json.dumps(v)}\n" for k, v in values.items())
+    path = Path(path)
+    path.write_text(text)
+    return path
+
+
+def deterministic(frame: pd.DataFrame) -> pd.DataFrame:
+    """A log frame without its timing columns."""
+    return frame.drop(columns=[c for c in TIMING_COLUMNS + GENERATION_TIMING_COLUMNS if c in frame.columns])
+
+
+def run_state(path) -> dict:
+    """What must match between two runs of one config: logs (no timing), GA and controller state, best."""
+    rd = RunDir(path)
+    ck = rd.read_checkpoint()
+    best = rd.read_best()
+    return {"evaluations": deterministic(rd.read_evaluations()), "generations": deterministic(rd.read_generations()),
+            "ga": ck["ga"], "controller": ck["controller"], "memo_size": ck["memo_size"],
+            "stop_reason": ck["stop_reason"], "best": best}
+
+
+def assert_same_run(a, b) -> None:
+    """Two run directories hold the same run (timing columns ignored)."""
+    sa, sb = run_state(a), run_state(b)
+    pd.testing.assert_frame_equal(sa.pop("evaluations"), sb.pop("evaluations"), check_exact=True)
+    pd.testing.assert_frame_equal(sa.pop("generations"), sb.pop("generations"), check_exact=True)
+    differ = {k: (sa[k], sb[k]) for k in sa if sa[k] != sb[k]}
+    assert not differ, differ
+
+
+def snapshot(path) -> dict:
+    """Every file under path -> (sha256, mtime_ns), to show a directory was not touched."""
+    out = {}
+    for f in sorted(Path(path).rglob("*")):
+        if f.is_file():
+            out[str(f.relative_to(path))] = (hashlib.sha256(f.read_bytes()).hexdigest(), f.stat().st_mtime_ns)
+    return out
+
+
+class DieOnce(Evaluator):
+    """The real evaluator, except that the `at_call`-th call in some worker process exits it (os._exit).
+
+    Exactly one worker dies over the whole run: the first to create `marker` (O_EXCL). The parent
+    process (pid `parent`) never dies, so its warm-up is safe.
+    """
+
+    def __init__(self, config, marker, at_call: int = 5):
+        super().__init__(config)
+        self.marker, self.at_call, self.parent = str(marker), at_call, os.getpid()
+
+    def __call__(self, switch_times):
+        global _CALLS
+        _CALLS += 1
+        if os.getpid() != self.parent and _CALLS >= self.at_call:
+            try:
+                fd = os.open(self.marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+            except FileExistsError:
+                pass
+            else:
+                os.write(fd, str(os.getpid()).encode())
+                os.close(fd)
+                os._exit(17)
+        return super().__call__(switch_times)
+
+
+class AlwaysDie(Evaluator):
+    """Kills every worker process at its first evaluation."""
+
+    def __init__(self, config):
+        super().__init__(config)
+        self.parent = os.getpid()
+
+    def __call__(self, switch_times):
+        if os.getpid() != self.parent:
+            os._exit(18)
+        return super().__call__(switch_times)
+
+
+class Slow:
+    """Picklable callable: returns (item, pid) after sleeping longer for earlier items."""
+
+    def __init__(self, n: int, warm_log=None):
+        self.n, self.warm_log = n, warm_log
+
+    def warm(self):
+        if self.warm_log:
+            with open(self.warm_log, "a") as fh:
+                fh.write(f"{os.getpid()}\n")
+
+    def __call__(self, item):
+        import time
+        time.sleep(0.002 * (self.n - item))
+        return item, os.getpid()
+
+
+_CALLS = 0
