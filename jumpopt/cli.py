@@ -179,6 +179,33 @@ def cmd_optimize(args) -> int:
     return 0
 
 
+def cmd_study(args) -> int:
+    """jumpopt study convergence|accuracy: the cross-bridge solver studies (table + figure)."""
+    import pandas as pd
+    from .config import load_config, with_overrides
+    from . import studies
+    out_dir = Path(args.out)
+    if args.study == "convergence":
+        config = load_config(args.config)
+        table = studies.convergence_study(config, progress=not args.no_progress)
+        paths = studies.save_study(table, out_dir, "convergence", studies.plot_convergence)
+        cols = ["study", "dx", "dt", "bins_per_muscle", "height", "height_error", "takeoff_time", "takeoff_error",
+                "balance_max", "status", "seconds"]
+    else:
+        reference = load_config(args.reference)
+        solvers = studies.load_solver_configs(args.solvers)
+        patterns = {k: v for k, v in studies.PATTERNS.items() if not args.only or k in args.only}
+        for i, text in enumerate(args.pattern or []):
+            patterns[f"X{i + 1}"] = tuple(_floats(text, 6, "--pattern"))
+        table = studies.accuracy_study(reference, solvers, patterns, progress=not args.no_progress)
+        paths = studies.save_study(table, out_dir, "accuracy", studies.plot_accuracy)
+        cols = ["pattern", "solver", "status_ref", "status", "height_ref", "dheight", "dtakeoff", "max_dF", "seconds"]
+    with pd.option_context("display.width", 200, "display.max_columns", 30):
+        print(table[cols].to_string(index=False))
+    print(f"table         {paths[0]}\nfigure        {paths[1]}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with all sub-commands."""
     parser = _Parser(prog="jumpopt", description="Squat-jump simulation and optimisation.")
@@ -217,6 +244,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.set_defaults(func=cmd_optimize)
+
+    p = sub.add_parser("study", help="numerical studies of the cross-bridge solvers")
+    studies_sub = p.add_subparsers(dest="study", required=True, parser_class=_Parser)
+    q = studies_sub.add_parser("convergence", help="reference Huxley solver: one jump against dx and dt")
+    q.add_argument("config", help="a config with muscle = 'huxley' (e.g. configs/huxley.toml)")
+    q.add_argument("--out", default="runs/studies", help="folder for convergence.parquet and .png")
+    q.add_argument("--no-progress", action="store_true")
+    q.set_defaults(func=cmd_study)
+    q = studies_sub.add_parser("accuracy", help="fast CE solvers against the reference on P1, P4, P7 (+ --pattern)")
+    q.add_argument("--reference", default="configs/huxley.toml")
+    q.add_argument("--solvers", nargs="+", default=["configs/huxley-fast.toml", "configs/huxley-dm.toml"])
+    q.add_argument("--pattern", action="append", metavar="T1,...,T6", help="another switch-time pattern (s)")
+    q.add_argument("--only", nargs="+", choices=sorted(__import__("jumpopt.studies").studies.PATTERNS),
+                   help="use only these built-in patterns")
+    q.add_argument("--out", default="runs/studies", help="folder for accuracy.parquet and .png")
+    q.add_argument("--no-progress", action="store_true")
+    q.set_defaults(func=cmd_study)
     return parser
 
 

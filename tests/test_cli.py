@@ -54,3 +54,25 @@ def test_errors_are_one_line_exit_2(args, needle):
     assert p.returncode == 2
     assert needle in p.stderr
     assert "Traceback" not in p.stderr and len(p.stderr.strip().splitlines()) == 1
+
+
+def test_fit_fv_json():
+    """`jumpopt fit-fv` recovers the 2019 rates within 1 % and reports the RMS misfit."""
+    p = run("fit-fv", str(CONFIGS / "hill.toml"), "--json")
+    assert p.returncode == 0, p.stderr
+    fit = json.loads(p.stdout)
+    for key, paper in (("f1", 943.0), ("g2", 3023.0), ("g3", 1382.0)):
+        assert fit[key] == pytest.approx(paper, rel=0.01)
+    assert 0.02 < fit["rms"] < 0.035
+
+
+def test_study_accuracy_cli(tmp_path):
+    """`jumpopt study accuracy` writes the table and figure; huxley-fast is close to a coarse reference."""
+    ref = tmp_path / "ref.toml"
+    ref.write_text((CONFIGS / "huxley.toml").read_text().replace("dx = 0.01 ", "dx = 0.05 "))
+    p = run("study", "accuracy", "--reference", str(ref), "--solvers", str(CONFIGS / "huxley-fast.toml"),
+            "--only", "P1", "--out", str(tmp_path), "--no-progress")
+    assert p.returncode == 0, p.stderr
+    table = pd.read_parquet(tmp_path / "accuracy.parquet")
+    assert list(table["solver"]) == ["huxley-fast"] and list(table["pattern"]) == ["P1"]
+    assert abs(table["dheight"].iloc[0]) < 2e-3 and (tmp_path / "accuracy.png").stat().st_size > 10_000
