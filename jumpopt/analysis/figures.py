@@ -24,11 +24,8 @@ def joint_path(traj, lengths):
     return pts
 
 
-def plot_jump(traj, lengths, path, title: str = "", n_sticks: int = 8):
-    """Stick-figure sequence, ground reaction force and SEE forces of one push-off, saved to path."""
-    plt = _pyplot()
-    fig, axes = plt.subplots(1, 3, figsize=(14, 4.5))
-    ax = axes[0]
+def plot_sticks(traj, lengths, ax, n_sticks: int = 8):
+    """Stick figures from the start to take-off (darker later) with the COM path, on ax."""
     pts = joint_path(traj, lengths)
     idx = np.linspace(0, len(traj) - 1, n_sticks).round().astype(int)
     for j, i in enumerate(idx):
@@ -39,8 +36,17 @@ def plot_jump(traj, lengths, path, title: str = "", n_sticks: int = 8):
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
-    ax.set_title("stick figure (every %.0f ms)" % (1e3 * (traj["t"].iloc[idx[1]] - traj["t"].iloc[0])))
     ax.legend(loc="lower right")
+    return ax
+
+
+def plot_jump(traj, lengths, path, title: str = "", n_sticks: int = 8):
+    """Stick-figure sequence, ground reaction force and SEE forces of one push-off, saved to path."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, 3, figsize=(14, 4.5), gridspec_kw={"width_ratios": [1, 1.4, 1.4]})
+    ax = plot_sticks(traj, lengths, axes[0], n_sticks)
+    idx = np.linspace(0, len(traj) - 1, n_sticks).round().astype(int)
+    ax.set_title("stick figure (every %.0f ms)" % (1e3 * (traj["t"].iloc[idx[1]] - traj["t"].iloc[0])))
     ax = axes[1]
     ax.plot(traj["t"], traj["grf_y"], label="vertical")
     ax.plot(traj["t"], traj["grf_x"], label="horizontal")

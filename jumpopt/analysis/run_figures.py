@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..config import MUSCLES
-from .figures import joint_path
+from . import figures
 
 
 def _axes(ax, figsize=(6, 4)):
@@ -71,16 +71,4 @@ def plot_grf(traj, ax=None):
 
 def plot_sticks(traj, lengths, ax=None, n_sticks: int = 8):
     """Stick figures from the start to take-off, with the COM path."""
-    ax = _axes(ax, (4, 5))
-    pts = joint_path(traj, lengths)
-    idx = np.linspace(0, len(traj) - 1, n_sticks).round().astype(int)
-    for j, i in enumerate(idx):
-        shade = 0.2 + 0.7 * j / max(n_sticks - 1, 1)
-        ax.plot(pts[i, :, 0], pts[i, :, 1], "-o", color=(0, 0, 0, shade), ms=2.5, lw=1.5)
-    ax.plot(traj["com_x"], traj["com_y"], "r-", lw=1, label="COM")
-    ax.axhline(0, color="k", lw=0.5)
-    ax.set_aspect("equal")
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
-    ax.legend(loc="lower right")
-    return ax
+    return figures.plot_sticks(traj, lengths, _axes(ax, (4, 5)), n_sticks)
