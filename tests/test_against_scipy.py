@@ -11,7 +11,7 @@ switch times, terminal take-off and lcerel-guard events). Patterns (s, order sol
 - G: the jumper_2017 "closely replicating van Soest 1993" onsets: the soleus CE shortens to the 0.3 guard
   before take-off (status lcerel_out at 0.29605 s).
 
-Measured (this machine, jumpopt as of writing): adaptive (rtol = atol = 1e-9) within 3.4e-9 s / 1.4e-8 m,
+Measured (this machine): adaptive at the default rtol = atol = 1e-8 within 9.3e-9 s / 2.1e-7 m (1e-9: 3.4e-9 s / 1.4e-8 m),
 Heun breakpoint 1e-6 within 2e-11 s / 3.2e-10 m, stage-breakpoint take-off gap 0.990-1.001 x h/2.
 """
 from __future__ import annotations
@@ -39,7 +39,7 @@ GUARD = (0.1109, 0.1082, 0.0980, 0.1008, 0.0953, 0.0879)
 IDLE = ("P1", "P2", "P3")          # good jumps: PEE and heel contact idle
 ENGAGED = ("P4", "P5")             # PEE and heel contact engaged
 
-ADAPTIVE = {}                      # the config's default tolerances (rtol = atol = 1e-9)
+ADAPTIVE = {}                      # the config's default tolerances (rtol = atol = 1e-8)
 HEUN_BP_1E6 = {"integrator.method": "heun", "integrator.dt": 1e-6, "integrator.switch_mode": "breakpoint"}
 
 TOL_T_ADAPTIVE, TOL_H_ADAPTIVE = 2e-6, 1e-6
