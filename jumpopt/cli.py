@@ -35,12 +35,12 @@ def _print_summary(result, config) -> None:
     """Human-readable summary of one simulation."""
     from .config import MUSCLES
     print(f"config        {config.name}  (muscle = {config.model.muscle}, integrator = {config.integrator.method})")
-    print(f"switch times  " + "  ".join(f"{m} {t:.4f}" for m, t in zip(MUSCLES, result.switch_times)) + "  s")
+    print("switch times  " + "  ".join(f"{m} {t:.4f}" for m, t in zip(MUSCLES, result.switch_times)) + "  s")
     print(f"status        {result.status}")
     print(f"height        {result.height:.6f} m  ({result.height_above_standing:+.6f} m above upright standing)")
     print(f"take-off      {result.takeoff_time:.6f} s  (push-off {result.pushoff_from_switch:.4f} s from the first "
           f"switch, {result.pushoff_from_motion:.4f} s from motion onset)")
-    print(f"CE work       " + "  ".join(f"{m} {w:.1f}" for m, w in zip(MUSCLES, result.ce_work)) + "  J")
+    print("CE work       " + "  ".join(f"{m} {w:.1f}" for m, w in zip(MUSCLES, result.ce_work)) + "  J")
     print(f"steps         {result.n_steps} accepted, {result.n_rejected} rejected, {result.n_rhs} rhs evaluations")
 
 
@@ -182,7 +182,7 @@ def cmd_optimize(args) -> int:
 def cmd_study(args) -> int:
     """jumpopt study convergence|accuracy: the cross-bridge solver studies (table + figure)."""
     import pandas as pd
-    from .config import load_config, with_overrides
+    from .config import load_config
     from . import studies
     out_dir = Path(args.out)
     if args.study == "convergence":

@@ -109,7 +109,7 @@ def invert_activation(q, lcerel, mp, ip):
 def explicit_state(config: Config, arrays: P.ModelArrays) -> InitialState:
     """The [initial_state] vectors used exactly as given (never re-equilibrated)."""
     ic = config.initial_state
-    sp, mp, ip = arrays.sp, arrays.mp, arrays.ip
+    mp, ip = arrays.mp, arrays.ip
     phi = np.array(ic.phi, float)
     lcerel = np.array(ic.lcerel, float)
     gamma = np.array(ic.gamma, float)

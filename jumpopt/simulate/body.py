@@ -10,6 +10,7 @@ from ..model import activation as act
 from ..model import params as P
 from ..model.geometry import joint_moments, mtc_kinematics
 from ..model.skeleton import com_kinematics, heel_moment, segment_accelerations
+from ..model.tendon import spring_force, spring_stiffness
 from .layout import (W_COMVX, W_COMVY, W_COMX, W_COMY, W_FX, W_FY, W_LMTC, W_MOM, W_Q, W_STIM, Y_GAMMA, Y_PHI,
                      Y_PHID)
 
@@ -18,6 +19,18 @@ from .layout import (W_COMVX, W_COMVY, W_COMX, W_COMY, W_FX, W_FY, W_LMTC, W_MOM
 def muscle_geometry(y, mp):
     """MTC lengths (m), MTC velocities (m/s) and moment arms (3x6, m/rad) from the skeleton state."""
     return mtc_kinematics(y[Y_PHI:Y_PHI + 4], y[Y_PHID:Y_PHID + 4], mp)
+
+
+@njit(cache=True)
+def mtc_springs(lmtc, lce, mp, ip, m):
+    """(F_SE, k_SE, F_PE, k_PE) of muscle m at CE length lce (N, N/m); the PEE terms are 0 when it is off, §4.1-4.2."""
+    lse = lmtc - lce
+    fse = spring_force(lse, mp[m, P.MP_LSE0], mp[m, P.MP_KSE])
+    kse = spring_stiffness(lse, mp[m, P.MP_LSE0], mp[m, P.MP_KSE])
+    if ip[P.IP_PEE] != 1:
+        return fse, kse, 0.0, 0.0
+    return fse, kse, spring_force(lce, mp[m, P.MP_LPE0], mp[m, P.MP_KPE]), spring_stiffness(lce, mp[m, P.MP_LPE0],
+                                                                                            mp[m, P.MP_KPE])
 
 
 @njit(cache=True)

@@ -30,8 +30,7 @@ from ..config import MUSCLES
 from ..model import params as P
 from ..model.hill import force_length
 from ..model.huxley import bin_grid, bin_rate, force_normaliser, n_iso_vec, HuxleyRates
-from ..model.tendon import spring_force, spring_stiffness
-from .body import activation_rates, active_state, muscle_geometry, skeleton_rates
+from .body import activation_rates, active_state, mtc_springs, muscle_geometry, skeleton_rates
 from .layout import (ADVANCE_SIG, N_SHARED, RHS_SIG, ST_DIVERGED, ST_GRID_EXHAUSTED, ST_OK, W_EXTRA, W_FCE, W_FPE, W_FSE,
                      W_LCEREL, W_VCEREL, Y_WORK)
 from .registry import CESetup
@@ -98,14 +97,7 @@ def rhs(t, y, z, stim, sp, mp, cp, ip, dy, w):
             sum_xdn += x * rate
             sum_gn += g * n[i]
         fce = kf * sum_xn
-        lse = lmtc[m] - lce
-        fse[m] = spring_force(lse, mp[m, P.MP_LSE0], mp[m, P.MP_KSE])
-        kse = spring_stiffness(lse, mp[m, P.MP_LSE0], mp[m, P.MP_KSE])
-        fpe = 0.0
-        kpe = 0.0
-        if ip[P.IP_PEE] == 1:
-            fpe = spring_force(lce, mp[m, P.MP_LPE0], mp[m, P.MP_KPE])
-            kpe = spring_stiffness(lce, mp[m, P.MP_LPE0], mp[m, P.MP_KPE])
+        fse[m], kse, fpe, kpe = mtc_springs(lmtc[m], lce, mp, ip, m)
         den = kf * (sf / lce_opt) * sum_n + kse + kpe
         lcedot = (kse * vmtc[m] - kf * sum_xdn) / den if den > 0.0 else vmtc[m]
         dy[off + B_LCE] = lcedot
@@ -146,8 +138,8 @@ def advance(t0, y0, t1, y1, z, z_new, stim, sp, mp, cp, ip):
         # an unstable explicit step shows as lost force balance long before it overflows (A.9)
         lce = y1[off + B_LCE]
         lmtc = muscle_length(y1, mp, m)
-        fpe = spring_force(lce, mp[m, P.MP_LPE0], mp[m, P.MP_KPE]) if ip[P.IP_PEE] == 1 else 0.0
-        imbalance = spring_force(lmtc - lce, mp[m, P.MP_LSE0], mp[m, P.MP_KSE]) - cp[base + M_KF] * sum_xn - fpe
+        fse, _, fpe, _ = mtc_springs(lmtc, lce, mp, ip, m)
+        imbalance = fse - cp[base + M_KF] * sum_xn - fpe
         if not abs(imbalance) <= MAX_IMBALANCE * mp[m, P.MP_FMAX]:
             return ST_DIVERGED
         threshold = prune * nmax

@@ -33,8 +33,7 @@ from numba import njit
 from ..model import params as P
 from ..model.hill import force_length
 from ..model.moments import DMRates, moments_from_shape, shape_rates, steady_shape, true_iso_moments
-from ..model.tendon import spring_force, spring_stiffness
-from .body import activation_rates, active_state, muscle_geometry, skeleton_rates
+from .body import activation_rates, active_state, mtc_springs, muscle_geometry, skeleton_rates
 from .layout import (ADVANCE_SIG, N_SHARED, RHS_SIG, W_EXTRA, W_FCE, W_FPE, W_FSE, W_LCEREL, W_VCEREL, Y_WORK)
 from .registry import CESetup
 
@@ -72,14 +71,7 @@ def rhs(t, y, z, stim, sp, mp, cp, ip, dy, w):
         dlq0, dp, dlvar, k1, detach = shape_rates(lq0, p, lvar, a, s0, s1, s2, f1, g1, g2, g3, eps, tab, nq)
         q0 = math.exp(min(max(lq0, -300.0), 300.0))     # as in shape_rates
         fce = kf * q0 * p
-        lse = lmtc[m] - lce
-        fse[m] = spring_force(lse, mp[m, P.MP_LSE0], mp[m, P.MP_KSE])
-        kse = spring_stiffness(lse, mp[m, P.MP_LSE0], mp[m, P.MP_KSE])
-        fpe = 0.0
-        kpe = 0.0
-        if ip[P.IP_PEE] == 1:
-            fpe = spring_force(lce, mp[m, P.MP_LPE0], mp[m, P.MP_KPE])
-            kpe = spring_stiffness(lce, mp[m, P.MP_LPE0], mp[m, P.MP_KPE])
+        fse[m], kse, fpe, kpe = mtc_springs(lmtc[m], lce, mp, ip, m)
         den = kf * (sf / lce_opt) * q0 + kse + kpe
         balance = fse[m] - fce - fpe
         lcedot = (kse * vmtc[m] - kf * k1 + cp[CP_BETA] * balance) / den if den > 0.0 else vmtc[m]

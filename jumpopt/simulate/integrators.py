@@ -116,7 +116,6 @@ def heun(rhs, advance, y0, z0, t_switch, stim0, sp, mp, cp, ip, opts, iopts, y_o
     takeoff = iopts[IO_TAKEOFF] == 1
     lo, hi = opts[O_LCEREL_MIN], opts[O_LCEREL_MAX]
     rec_dt, max_rec = opts[O_RECORD_DT], iopts[IO_MAX_REC]
-    g = opts[O_G]
     ny = y0.size
     y = y0.copy()
     z = z0.copy()
