@@ -573,3 +573,118 @@ def loads_resolved(text: str, base_dir: str | Path = ".") -> Config:
     data = tomllib.loads(text)
     data.get("model", {}).pop("parameter_set_sha256", None)
     return from_dict(data, base_dir=base_dir)
+
+
+# ---------------------------------------------------------------------------------------------
+# the fibre task (jumpopt fibre; docs/model.md §13): its own config, separate from the jump's (and its hash)
+
+FIBRE_CE_MODELS = ("hill", "biophysical", "biophysical-dm")
+THICK_VARIANTS = ("non-conserving", "conserving")
+
+
+@dataclass(frozen=True)
+class ProtocolConfig:
+    """Fibre protocols (lengths in L0 from the reference length, velocities in L0/s, > 0 lengthening)."""
+
+    pca: float = 4.5                  # pCa of the biophysical models (Ca = 10^(6 - pCa) uM)
+    act: float = 1.0                  # activation: N_tot = act N_overlap (biophysical), q (Hill)
+    tiso: float = 10.0                # s, the isometric hold before the stretches (and of isometric/fpca)
+    amp: float = 0.0383               # L0, stretch amplitude (the tutorial's 4.149 h)
+    v: float = 0.4545                 # L0/s, stretch velocity (the tutorial's 49.24 h/s)
+    isi: float = 0.001                # s, wait between the return and the second stretch
+    thold: float = 10.0               # s, the hold after the second stretch
+    srs_length: float = 0.01          # L0, length change over which srs is measured
+    lengths: tuple[float, ...] = (-0.5, -0.4, -0.3, -0.2, -0.1, 0.0, 0.1, 0.2, 0.3, 0.4, 0.5)   # isometric F-L
+    velocities: tuple[float, ...] = (-2.0, -1.5, -1.0, -0.5, -0.25, 0.0, 0.25, 0.5, 1.0, 1.5, 2.0)  # fv, L0/s
+    fv_time: float = 0.2              # s, duration of each fv ramp (the length passes 0 at its end)
+    pcas: tuple[float, ...] = (4.5, 5.0, 5.5, 5.6, 5.7, 5.8, 5.9, 6.0, 6.1, 6.2, 6.3, 6.4, 6.5, 7.0, 7.5, 8.0, 8.5, 9.0)
+    acts: tuple[float, ...] = (0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0)  # fpca of the non-biophysical CEs
+
+    def validate(self, p: str) -> None:
+        """Check ranges."""
+        for name in ("tiso", "amp", "v", "srs_length", "fv_time", "act"):
+            _positive(f"{p}.{name}", getattr(self, name))
+        for name in ("isi", "thold"):
+            _positive(f"{p}.{name}", getattr(self, name), strict=False)
+        if self.srs_length >= self.amp:
+            raise ConfigError(f"{p}.srs_length: expected a number below protocol.amp, got {self.srs_length!r}")
+        for name in ("lengths", "velocities", "pcas", "acts"):
+            if not getattr(self, name):
+                raise ConfigError(f"{p}.{name}: expected at least one value")
+        if any(not 0.0 < a <= 1.0 for a in self.acts):
+            raise ConfigError(f"{p}.acts: expected values in (0, 1], got {list(self.acts)!r}")
+
+
+@dataclass(frozen=True)
+class BiophysicalConfig:
+    """The biophysical CE models: variant and numerics (docs/model.md §13)."""
+
+    thick: str = "non-conserving"     # thick filament: the tutorial's "non-conserving" or myosin-"conserving"
+    drx0: float = 1.0 / 11.0          # initial DRX (the tutorial's protocol start; other states 0)
+    dx: float = 0.02                  # h, bin width of the full model
+    dt: float = 1e-4                  # s, step of the full model's split scheme
+    x_support: float = 1.5            # h, |x| beyond which beta is treated as 0 (9 w)
+    drop: float = 1e-12               # bins outside the support below drop * max n leave the window
+    record_dt: float = 1e-3           # s, trajectory row spacing of the full model
+    rtol: float = 1e-8                # Rosenbrock tolerances (DM and Hill)
+    atol: float = 1e-10
+    max_step: float = 0.05            # s, largest Rosenbrock step
+
+    def validate(self, p: str) -> None:
+        """Check choices and ranges."""
+        _choice(f"{p}.thick", self.thick, THICK_VARIANTS)
+        for name in ("dx", "dt", "x_support", "record_dt", "rtol", "atol", "max_step"):
+            _positive(f"{p}.{name}", getattr(self, name))
+        _positive(f"{p}.drop", self.drop, strict=False)
+        if not 0.0 <= self.drx0 <= 1.0:
+            raise ConfigError(f"{p}.drx0: expected a number in [0, 1], got {self.drx0!r}")
+
+
+@dataclass(frozen=True)
+class FibreConfig:
+    """jumpopt fibre: protocol settings, biophysical numerics, and the jump muscle the Hill CE is taken from."""
+
+    name: str = "fibre"
+    jump_config: str = ""             # jump config (relative to this file) whose Hill muscle is used ("": defaults)
+    muscle: str = "vas"               # the jump muscle of the Hill fibre
+    stiff_tendon: float = 1000.0      # SEE stiffness factor of the Hill fibre
+    protocol: ProtocolConfig = field(default_factory=ProtocolConfig)
+    biophysical: BiophysicalConfig = field(default_factory=BiophysicalConfig)
+    base_dir: str = field(default=".", metadata={"internal": True})
+
+    def validate(self, p: str = "") -> None:
+        """Validate every section."""
+        _choice("muscle", self.muscle, MUSCLES)
+        _positive("stiff_tendon", self.stiff_tendon)
+        self.protocol.validate("protocol")
+        self.biophysical.validate("biophysical")
+
+
+def load_fibre_config(path: str | Path | None = None, overrides: dict | None = None) -> FibreConfig:
+    """A FibreConfig from a TOML file (None: defaults) with dotted overrides; errors name the file and key."""
+    data, base = {}, Path(".")
+    if path is not None:
+        path = Path(path)
+        try:
+            data = tomllib.loads(path.read_text())
+        except FileNotFoundError:
+            raise ConfigError(f"{path}: config file not found") from None
+        except OSError as exc:
+            raise ConfigError(f"{path}: cannot read ({exc.strerror})") from None
+        except tomllib.TOMLDecodeError as exc:
+            raise ConfigError(f"{path}: not valid TOML ({exc})") from None
+        base = path.resolve().parent
+    for key, value in (overrides or {}).items():
+        parts = key.split(".")
+        node = data
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+            if not isinstance(node, dict):
+                raise ConfigError(f"{key}: {part} is not a section")
+        node[parts[-1]] = list(value) if isinstance(value, tuple) else value
+    try:
+        config = dataclasses.replace(_build(FibreConfig, data, ""), base_dir=str(base))
+        config.validate()
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: {exc}" if path is not None else str(exc)) from None
+    return config

@@ -1,0 +1,143 @@
+"""The biophysical CE models at fibre level against an independent scipy statement (docs/model.md §13)."""
+import numpy as np
+import pytest
+
+import biophysical_reference as R
+from jumpopt.config import load_fibre_config
+from jumpopt.errors import ConfigError
+from jumpopt.fibre import run_path, run_protocol, stretch_path
+from jumpopt.model import biophysical as B
+
+FC = load_fibre_config()
+BP = B.load_params()
+CA45 = B.calcium(4.5)
+
+
+@pytest.fixture(scope="module")
+def stretch_runs():
+    """The stretch protocol for both biophysical models (default settings)."""
+    tb, lb, marks = stretch_path(FC.protocol)
+    return {ce: run_path(ce, FC, BP, tb, lb) for ce in ("biophysical-dm", "biophysical")}, (tb, lb, marks)
+
+
+def test_thin_step_is_the_backward_euler_root_in_bounds():
+    """The quadratic BE update solves N1 = N0 + dt f(N1) and stays in [Q0, N_tot] where linearised BE fails."""
+    p = R.params(BP)
+    for non0, q0, dt in ((0.0, 0.0, 1e-3), (1e-4, 0.0, 1e-4), (0.5, 0.3, 1e-2), (0.97, 0.63, 5e-4)):
+        n1 = B.thin_step(non0, q0, 0.976, CA45, p["kon"], p["koff"], p["kcoop"], dt)
+        assert q0 <= n1 <= 0.976
+        assert abs(n1 - non0 - dt * R.thin(p, n1, q0, 0.976, CA45)) < 1e-12
+    # a linearised implicit step from 0 at dt = 1e-4 goes negative (crossbridge stiffness of B.4)
+    f0 = R.thin(p, 0.0, 0.0, 0.976, CA45)
+    jac = (R.thin(p, 1e-8, 0.0, 0.976, CA45) - f0) / 1e-8
+    assert jac > 1e4 and dt * jac > 1
+
+
+def test_isometric_steady_state_matches_independent_root_and_tutorial():
+    """pCa 4.5: the kernels' 10 s holds equal the root-found steady states; both within 1e-3 of the tutorial's."""
+    dm = R.dm_steady(BP, CA45)
+    full = R.full_steady(BP, CA45)
+    p = R.params(BP)
+    f_dm = R.force(p, dm[2] + dm[1], 0.0)
+    for ref, val in ((1.000, f_dm), (0.975, dm[0]), (0.635, dm[1]), (0.923, dm[4]),
+                     (1.000, full["F"]), (0.975, full["Non"]), (0.635, full["Q0"]), (0.923, full["DRX"])):
+        assert abs(val - ref) < 1e-3
+    end = run_path("biophysical-dm", FC, BP, [0, 10], [0, 0]).trajectory.iloc[-1]
+    assert abs(end.force - f_dm) < 1e-8
+    for col, i in (("Non", 0), ("Q0", 1), ("Q1", 2), ("Q2", 3), ("DRX", 4)):
+        assert abs(end[col] - dm[i]) < 1e-8
+    endf = run_path("biophysical", FC, BP, [0, 4], [0, 0]).trajectory.iloc[-1]
+    assert abs(endf.force - full["F"]) < 1e-6
+    assert abs(endf.Q0 - full["Q0"]) < 1e-6 and abs(endf.Non - full["Non"]) < 1e-6
+
+
+def test_dm_agrees_with_scipy_radau_over_stretch(stretch_runs):
+    """DM kernel vs Radau (rtol 1e-10) over the whole stretch protocol: 1e-4 F0."""
+    runs, (tb, lb, _) = stretch_runs
+    tr = runs["biophysical-dm"].trajectory
+    ts, fs, _ = R.run_dm(BP, tb, lb, CA45, t_eval=tr.t.to_numpy())
+    err = np.abs(np.interp(tr.t.to_numpy(), ts, fs) - tr.force.to_numpy()).max()
+    assert err < 1e-4
+
+
+def test_dm_against_full_on_stretch(stretch_runs):
+    """DM vs full over the stretch protocol: peak and end-of-ramp forces within 1.5 % of the peak force.
+
+    Pointwise the closure is worse in the return (shortening) phase: up to 1.9 % of the peak (docs/model.md §13.5).
+    """
+    runs, (tb, _, marks) = stretch_runs
+    a, b = runs["biophysical-dm"].trajectory, runs["biophysical"].trajectory
+    peak = b.force.max()
+    assert 1.55 < peak < 1.7        # end-of-ramp force of the tutorial's protocol (~1.6 F0)
+    assert abs(a.force.max() - peak) < 0.015 * peak
+    t_end = tb[marks["srs1"] + 1]
+    fa = np.interp(b.t.to_numpy(), a.t.to_numpy(), a.force.to_numpy())
+    i = np.argmin(np.abs(b.t.to_numpy() - t_end))
+    assert abs(fa[i] - b.force.to_numpy()[i]) < 0.015 * peak
+    assert np.abs(fa - b.force.to_numpy()).max() < 0.02 * peak
+
+
+@pytest.mark.parametrize("ce", ["biophysical-dm", "biophysical"])
+@pytest.mark.parametrize("protocol", ["isometric", "fv", "fpca", "stretch"])
+def test_invariants_in_every_protocol(ce, protocol):
+    """0 <= Q0 <= N_on and 0 <= DRX <= 1 at every row, in each protocol (short holds)."""
+    fc = load_fibre_config(overrides={"protocol.tiso": 0.5, "protocol.thold": 0.5,
+                                      "protocol.lengths": [-0.3, 0.0, 0.3], "protocol.velocities": [-1.0, 1.0],
+                                      "protocol.pcas": [4.5, 6.0, 9.0]})
+    _, tr, status = run_protocol(protocol, ce, fc, BP)
+    assert status == "ok"
+    assert (tr.Q0 >= -1e-12).all() and (tr.Q0 <= tr.Non + 1e-9).all()
+    assert (tr.DRX >= 0).all() and (tr.DRX <= 1).all()
+
+
+def test_conserving_thick_filament_against_reference():
+    """The myosin-conserving variant: kernel vs scipy over a 1 s hold and a stretch, 1e-4 F0; DRX + Q0 <= 1."""
+    fc = load_fibre_config(overrides={"biophysical.thick": "conserving"})
+    tb, lb = [0.0, 1.0, 1.05], [0.0, 0.0, 0.02]
+    tr = run_path("biophysical-dm", fc, BP, tb, lb).trajectory
+    p = R.params(BP)
+    from scipy.integrate import solve_ivp
+    y = np.array([0, 0, 0, 0, 1 / 11, 0.0])
+    ref = []
+    for a, b_, la, lz in zip(tb[:-1], tb[1:], lb[:-1], lb[1:]):
+        v = (lz - la) / (b_ - a) * p["gamma"]
+        sol = solve_ivp(lambda t, yy: R.dm_rhs(p, yy, v, CA45, conserving=True), (a, b_), y, method="Radau",
+                        rtol=1e-10, atol=1e-12)
+        y = sol.y[:, -1]
+        ref.append(R.force(p, y[2] + y[1], lz * p["gamma"]))
+    assert abs(ref[-1] - tr.force.iloc[-1]) < 1e-4
+    assert (tr.DRX + tr.Q0 <= 1 + 1e-9).all()
+    plain = run_path("biophysical-dm", FC, BP, tb, lb).trajectory
+    assert abs(plain.force.iloc[-1] - tr.force.iloc[-1]) > 1e-3    # the variant changes the result
+
+
+def test_params_file_errors(tmp_path):
+    """Unknown names, non-numbers, missing names and malformed TOML give one-line errors naming them."""
+    good = B.TUTORIAL.read_text()
+    cases = {"unknown": good.replace("kcoop = 19.43", "kcoop = 19.43\nkoop = 1.0"),
+             "number": good.replace("f = 88.91", 'f = "fast"'),
+             "missing": good.replace("kon = 34.70", ""),
+             "toml": good + "\n[[[", }
+    for name, text in cases.items():
+        path = tmp_path / f"{name}.toml"
+        path.write_text(text)
+        with pytest.raises(ConfigError) as exc:
+            B.load_params(path)
+        msg = str(exc.value)
+        assert "\n" not in msg and str(path) in msg
+        assert {"unknown": "koop", "number": "parameters.f", "missing": "kon", "toml": "TOML"}[name] in msg
+    assert np.array_equal(B.load_params(B.TUTORIAL), BP)
+
+
+@pytest.mark.slow
+def test_full_agrees_with_radau_on_the_same_bins():
+    """Full model vs Radau with the analytic Jacobian on the same bins (dx 0.04 h), shortened holds: 1e-3 F0."""
+    fc = load_fibre_config(overrides={"protocol.tiso": 1.0, "protocol.thold": 0.5, "biophysical.dx": 0.04,
+                                      "biophysical.dt": 2e-5})
+    tb, lb, _ = stretch_path(fc.protocol)
+    run = run_path("biophysical", fc, BP, tb, lb)
+    tr = run.trajectory
+    x0 = np.arange(-2.0, 14.0, 0.04)
+    ts, fs, _ = R.run_full(BP, tb, lb, CA45, x0, t_eval=tr.t.to_numpy())
+    err = np.abs(np.interp(tr.t.to_numpy(), ts, fs) - tr.force.to_numpy()).max()
+    assert err < 1e-3
