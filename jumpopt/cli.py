@@ -206,6 +206,72 @@ def cmd_study(args) -> int:
     return 0
 
 
+def _plot_fibre(report: dict, traj, path) -> None:
+    """Force against time (stretch) or the protocol's curve, with the length path; saved to path."""
+    from .analysis.figures import _pyplot
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    if report["protocol"] == "stretch":
+        t0 = traj["t"].to_numpy()
+        axes[0].plot(t0, traj["force"])
+        moving = t0[traj["velocity"].to_numpy() != 0.0]
+        if moving.size:
+            axes[0].set_xlim(moving[0] - 0.1, moving[-1] + 0.5)
+        axes[0].set_xlabel("t (s)")
+        axes[1].plot(traj["length"], traj["force"])
+        axes[1].set_xlabel("length (L0)")
+    else:
+        axes[0].plot(report["x"], report["force"], "o-")
+        axes[0].set_xlabel({"isometric": "length (L0)", "fv": "velocity (L0/s)"}.get(report["protocol"],
+                           "pCa" if report["ce"].startswith("biophysical") else "activation"))
+        for case, part in traj.groupby("case"):
+            axes[1].plot(part["t"], part["force"], lw=0.8)
+        axes[1].set_xlabel("t (s)")
+    for ax in axes:
+        ax.set_ylabel("force (F0)")
+    fig.suptitle(f"{report['ce']}: {report['protocol']}")
+    fig.tight_layout()
+    from .io import _atomic_write
+    _atomic_write(path, lambda fh: fig.savefig(fh, format="png", dpi=120))
+    plt.close(fig)
+
+
+def cmd_fibre(args) -> int:
+    """jumpopt fibre: one fibre protocol for one CE model (table, JSON, parquet trajectory, figure)."""
+    from .config import load_fibre_config
+    from .fibre import PROTOCOLS, check_ce, run_protocol
+    from .model.biophysical import load_params
+    if args.protocol not in PROTOCOLS:
+        raise JumpoptError(f"protocol: unknown protocol {args.protocol!r} (expected one of {', '.join(PROTOCOLS)})")
+    check_ce(args.ce)
+    overrides = _overrides(args.set)
+    if args.muscle:
+        overrides["muscle"] = args.muscle
+    if args.lengths:
+        overrides["protocol.lengths"] = [float(v) for v in _floats(args.lengths, len(args.lengths.split(",")),
+                                                                     "--lengths")]
+    fc = load_fibre_config(args.config, overrides)
+    bp = load_params(args.params) if args.ce.startswith("biophysical") else None
+    report, traj, status = run_protocol(args.protocol, args.ce, fc, bp)
+    report["status"] = status
+    if args.out:
+        from .io import write_parquet_atomic
+        write_parquet_atomic(args.out, traj)
+    if args.plot:
+        _plot_fibre(report, traj, args.plot)
+    if args.json:
+        print(json.dumps(report))
+    else:
+        print(f"ce {args.ce}   protocol {args.protocol}   status {status}")
+        if args.protocol == "stretch":
+            for key in ("isometric_force", "peak_force", "srs", "srs_repeat"):
+                print(f"{key:16s} {report[key]:.6f}")
+        else:
+            for x, f in zip(report["x"], report["force"]):
+                print(f"{x:10.4f}  {f:.6f}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with all sub-commands."""
     parser = _Parser(prog="jumpopt", description="Squat-jump simulation and optimisation.")
@@ -261,6 +327,19 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--out", default="runs/studies", help="folder for accuracy.parquet and .png")
     q.add_argument("--no-progress", action="store_true")
     q.set_defaults(func=cmd_study)
+
+    p = sub.add_parser("fibre", help="fibre protocols (isometric, fv, fpca, stretch) for one CE model")
+    p.add_argument("protocol", help="isometric, fv, fpca or stretch")
+    p.add_argument("config", nargs="?", help="fibre config (TOML with [protocol], [biophysical]); default: defaults")
+    p.add_argument("--ce", required=True, help="CE model: hill, biophysical or biophysical-dm")
+    p.add_argument("--params", default="tutorial", help="biophysical parameters: 'tutorial' or a TOML file")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a field, e.g. protocol.isi=0.1")
+    p.add_argument("--muscle", help="jump muscle of the Hill fibre (default vas)")
+    p.add_argument("--lengths", metavar="L1,L2,...", help="isometric lengths (L0 from the reference length)")
+    p.add_argument("--out", type=Path, help="write the trajectory as parquet")
+    p.add_argument("--plot", type=Path, help="draw the force (PNG)")
+    p.add_argument("--json", action="store_true", help="print the result as one JSON object")
+    p.set_defaults(func=cmd_fibre)
     return parser
 
 
