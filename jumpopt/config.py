@@ -578,7 +578,7 @@ def loads_resolved(text: str, base_dir: str | Path = ".") -> Config:
 # ---------------------------------------------------------------------------------------------
 # the fibre task (jumpopt fibre; docs/model.md §13): its own config, separate from the jump's (and its hash)
 
-FIBRE_CE_MODELS = ("hill", "biophysical", "biophysical-dm")
+FIBRE_CE_MODELS = ("hill", "huxley", "huxley-fast", "huxley-dm", "biophysical", "biophysical-dm")
 THICK_VARIANTS = ("non-conserving", "conserving")
 
 
@@ -623,6 +623,8 @@ class BiophysicalConfig:
     drx0: float = 1.0 / 11.0          # initial DRX (the tutorial's protocol start; other states 0)
     dx: float = 0.02                  # h, bin width of the full model
     dt: float = 1e-4                  # s, step of the full model's split scheme
+    dt_hold: float = 1e-3             # s, its step in an isometric hold after the first hold_fine seconds
+    hold_fine: float = 0.5            # s, time at dt at the start of each hold (transients)
     x_support: float = 1.5            # h, |x| beyond which beta is treated as 0 (9 w)
     drop: float = 1e-12               # bins outside the support below drop * max n leave the window
     record_dt: float = 1e-3           # s, trajectory row spacing of the full model
@@ -633,7 +635,7 @@ class BiophysicalConfig:
     def validate(self, p: str) -> None:
         """Check choices and ranges."""
         _choice(f"{p}.thick", self.thick, THICK_VARIANTS)
-        for name in ("dx", "dt", "x_support", "record_dt", "rtol", "atol", "max_step"):
+        for name in ("dx", "dt", "dt_hold", "hold_fine", "x_support", "record_dt", "rtol", "atol", "max_step"):
             _positive(f"{p}.{name}", getattr(self, name))
         _positive(f"{p}.drop", self.drop, strict=False)
         if not 0.0 <= self.drx0 <= 1.0:
@@ -645,9 +647,9 @@ class FibreConfig:
     """jumpopt fibre: protocol settings, biophysical numerics, and the jump muscle the Hill CE is taken from."""
 
     name: str = "fibre"
-    jump_config: str = ""             # jump config (relative to this file) whose Hill muscle is used ("": defaults)
-    muscle: str = "vas"               # the jump muscle of the Hill fibre
-    stiff_tendon: float = 1000.0      # SEE stiffness factor of the Hill fibre
+    jump_config: str = ""             # jump config (relative to this file) of the jump CEs' parameters ("": defaults)
+    muscle: str = "vas"               # the jump muscle of the jump CEs' fibre
+    stiff_tendon: float = 1000.0      # SEE stiffness factor of the jump CEs' fibre
     protocol: ProtocolConfig = field(default_factory=ProtocolConfig)
     biophysical: BiophysicalConfig = field(default_factory=BiophysicalConfig)
     base_dir: str = field(default=".", metadata={"internal": True})

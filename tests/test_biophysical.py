@@ -133,7 +133,7 @@ def test_params_file_errors(tmp_path):
 def test_full_agrees_with_radau_on_the_same_bins():
     """Full model vs Radau with the analytic Jacobian on the same bins (dx 0.04 h), shortened holds: 1e-3 F0."""
     fc = load_fibre_config(overrides={"protocol.tiso": 1.0, "protocol.thold": 0.5, "biophysical.dx": 0.04,
-                                      "biophysical.dt": 2e-5})
+                                      "biophysical.dt": 2e-5, "biophysical.dt_hold": 2e-5})
     tb, lb, _ = stretch_path(fc.protocol)
     run = run_path("biophysical", fc, BP, tb, lb)
     tr = run.trajectory

@@ -2,8 +2,9 @@
 
 `run_path(ce, fc, bp, tb, lb, ...)` integrates one CE along a piecewise-linear length path and returns a
 `FibreRun` (trajectory DataFrame and run info); `run_protocol(name, ce, fc, bp)` runs isometric, fv, fpca or
-stretch and returns (report dict, trajectory). CE models: hill (the jump's own muscle with a stiff tendon),
-biophysical (full distribution) and biophysical-dm (three moments).
+stretch and returns (report dict, trajectory). CE models: the jump's hill, huxley, huxley-fast and huxley-dm (one
+jump muscle with a stiff tendon, through their per-muscle functions), biophysical (full distribution) and
+biophysical-dm (three moments).
 """
 from __future__ import annotations
 
@@ -46,35 +47,8 @@ def biophysical_cp(fc: FibreConfig, bp: np.ndarray) -> np.ndarray:
     return cp
 
 
-def hill_setup(fc: FibreConfig):
-    """Hill fibre parameters of the configured jump muscle (its own parameters, stiff tendon)."""
-    from ..config import MUSCLES, load_config, Config
-    from ..model.params import build_model_arrays
-    from pathlib import Path
-    jump = load_config(Path(fc.base_dir) / fc.jump_config) if fc.jump_config else Config()
-    arrays = build_model_arrays(jump)
-    m = MUSCLES.index(fc.muscle)
-    return C.hill_cp(arrays.mp[m], arrays.ip, fc.stiff_tendon)
-
-
-def hill_equilibrium(cp: np.ndarray, l: float, q: float) -> float:
-    """lcerel of the isometric Hill MTC at length l (L0) and active state q: F_SE = q f_L Fmax + F_PE."""
-    from scipy.optimize import brentq
-    from ..model.hill import force_length
-    from ..model.tendon import spring_force
-    lmtc = cp[C.H_LREF] + l * cp[C.H_LCEOPT]
-
-    def resid(lr):
-        lce = lr * cp[C.H_LCEOPT]
-        fpe = spring_force(lce, cp[C.H_LPE0], cp[C.H_KPE]) if cp[C.H_PEE] else 0.0
-        fl = force_length(lr, cp[C.H_WIDTH], int(cp[C.H_FLFORM]), cp[C.H_FLOOR])
-        return spring_force(lmtc - lce, cp[C.H_LSE0], cp[C.H_KSE]) - q * fl * cp[C.H_FMAX] - fpe
-
-    hi = (lmtc - cp[C.H_LSE0]) / cp[C.H_LCEOPT]
-    return brentq(resid, 1e-3, hi, xtol=1e-14)
-
-
-def run_path(ce: str, fc: FibreConfig, bp: np.ndarray | None, tb, lb, drive=None, *, dt=None, dx=None) -> FibreRun:
+def run_path(ce: str, fc: FibreConfig, bp: np.ndarray | None, tb, lb, drive=None, *, dt=None, dx=None,
+             dt_hold=None) -> FibreRun:
     """Integrate CE `ce` along the length path (tb s, lb L0) from its start state at lb[0]; drive = (act, Ca)."""
     check_ce(ce)
     tb = np.asarray(tb, float)
@@ -83,17 +57,18 @@ def run_path(ce: str, fc: FibreConfig, bp: np.ndarray | None, tb, lb, drive=None
     if drive is None:
         drive = (pc.act, B.calcium(pc.pca))
     drive = np.asarray(drive, float)
-    if ce == "hill":
-        cp = hill_setup(fc)
-        y0 = np.array([hill_equilibrium(cp, lb[0], drive[0])])
-        return _ros(C.hill_rhs, y0, tb, lb, drive, cp, C.HILL_OUT, ("lcerel", "vcerel"), bc)
+    if not ce.startswith("biophysical"):
+        from . import jump_ce
+        rows, status, info = jump_ce.run(ce, fc, tb, lb, float(drive[0]))
+        return FibreRun(_frame(rows, jump_ce.OUT, jump_ce.OUT), STATUS[status], info)
     cp = biophysical_cp(fc, bp if bp is not None else B.load_params())
     g = cp[B.BP_GAMMA]
     if ce == "biophysical-dm":
         y0 = np.array([0.0, 0.0, 0.0, 0.0, bc.drx0, lb[0] * g])
         return _ros(C.dm_rhs, y0, tb, lb, drive, cp, C.DM_OUT, ("Non", "DRX", "Q0", "Q1", "Q2"), bc,
                     extra=("Ntot", "L"))
-    return _full(tb, lb, drive, cp, bc, dt or bc.dt, dx or bc.dx)
+    dt = dt or bc.dt
+    return _full(tb, lb, drive, cp, bc, dt, dx or bc.dx, dt_hold or max(bc.dt_hold, dt))
 
 
 def _ros(rhs, y0, tb, lb, drive, cp, out_names, keep, bc, extra=()) -> FibreRun:
@@ -132,17 +107,34 @@ def bin_grid(lb, l0, g, bc, dx):
     return lo, nb
 
 
-def _full(tb, lb, drive, cp, bc, dt, dx) -> FibreRun:
+def hold_split(tb, lb, dt, dt_hold, fine):
+    """Breakpoints with each hold longer than `fine` split after `fine` s, and the step of every segment."""
+    t, l, steps = [tb[0]], [lb[0]], []
+    for a, b, la, lz in zip(tb[:-1], tb[1:], lb[:-1], lb[1:]):
+        if la == lz and b - a > fine and dt_hold > dt:
+            t.append(a + fine)
+            l.append(la)
+            steps.append(dt)
+            steps.append(dt_hold)
+        else:
+            steps.append(dt)
+        t.append(b)
+        l.append(lz)
+    return np.array(t), np.array(l), np.array(steps)
+
+
+def _full(tb, lb, drive, cp, bc, dt, dx, dt_hold) -> FibreRun:
     """Run the full-distribution kernel and frame its rows."""
     g = cp[B.BP_GAMMA]
     x_lo, nb = bin_grid(lb, lb[0], g, bc, dx)
     n0 = np.zeros(nb)
     state0 = np.array([0.0, bc.drx0, lb[0] * g, lb[0] * g])
-    rec_every = max(1, int(round(bc.record_dt / dt)))
-    n_rows = int(sum(math.ceil((b - a) / dt) / rec_every + 3 for a, b in zip(tb[:-1], tb[1:]))) + 8
+    tb, lb, seg_dt = hold_split(tb, lb, dt, dt_hold, bc.hold_fine)
+    rec_dt = max(bc.record_dt, dt)
+    n_rows = int(sum((b - a) / min(rec_dt, h) + 4 for a, b, h in zip(tb[:-1], tb[1:], seg_dt))) + 8
     rec = np.zeros((n_rows, K.RDIAG + len(C.DM_OUT)))
     info = np.zeros(K.N_INFO)
-    n = K.full_run(tb, lb, drive, cp, n0, x_lo, dx, bc.x_support, bc.drop, dt, rec_every, state0, rec, info)
+    n = K.full_run(tb, lb, drive, cp, n0, x_lo, dx, bc.x_support, bc.drop, seg_dt, rec_dt, state0, rec, info)
     rows = rec[:int(info[K.I_ROWS])]
     frame = _frame(rows, C.DM_OUT, ("Non", "DRX", "Q0", "Q1", "Q2", "Ntot", "L"))
     return FibreRun(frame, STATUS[int(info[K.I_STATUS])], {
@@ -234,7 +226,7 @@ def run_protocol(name: str, ce: str, fc: FibreConfig, bp=None):
         cases = [((0.0, pc.tiso, pc.tiso + pc.fv_time), (-v * pc.fv_time,) * 2 + (0.0,), None) for v in pc.velocities]
         xs = list(pc.velocities)
     else:
-        if ce == "hill":
+        if not ce.startswith("biophysical"):
             xs = list(pc.acts)
             cases = [((0.0, pc.tiso), (0.0, 0.0), (a, 1.0)) for a in pc.acts]
         else:

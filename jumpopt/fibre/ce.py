@@ -5,13 +5,9 @@ L0 and L0/s from the reference length) and the drive (act, Ca) in; the fibre for
 rates into dy and its diagnostics into `out` (the columns OUT_NAMES of its model). A task composes it with
 an integrator into one compiled kernel (jumpopt.fibre.kernels); the number of muscles is the caller's.
 """
-import math
-
 from numba import njit, types
 
 from ..model import biophysical as B
-from ..model.hill import force_length, hill_velocity
-from ..model.tendon import spring_force, spring_stiffness
 
 f8 = types.float64
 V = types.Array(f8, 1, "C")
@@ -23,13 +19,6 @@ MUSCLE_RHS_TYPE = types.FunctionType(MUSCLE_RHS_SIG)
 DM_NON, DM_Q0, DM_Q1, DM_Q2, DM_DRX, DM_L = range(6)
 CP_CONSERVING = B.N_BP
 DM_OUT = ("Non", "DRX", "Q0", "Q1", "Q2", "Ntot", "L", "fdot")
-# hill: y = [lcerel]; cp layout
-(H_LCEOPT, H_LSE0, H_KSE, H_LPE0, H_KPE, H_FMAX, H_WIDTH, H_FLOOR, H_AREL, H_BREL, H_SLOPFAC, H_FASYMPT,
- H_SLOPLIN, H_FLFORM, H_FVFORM, H_PEE, H_LREF) = range(17)
-N_HCP = 17
-HILL_OUT = ("lcerel", "vcerel", "fdot")
-
-
 @njit(MUSCLE_RHS_SIG, cache=True)
 def dm_rhs(t, y, l, v, drive, cp, dy, out):
     """biophysical-dm: Non, Q0..Q2, DRX, L rates under MTC length l (L0) and velocity v (L0/s); §13.5-13.6."""
@@ -55,41 +44,3 @@ def dm_rhs(t, y, l, v, drive, cp, dy, out):
     out[0], out[1], out[2], out[3], out[4], out[5], out[6] = non, drx, q0, q1, q2, ntot, L
     out[7] = fs * (fdot_iso + q0 * ld) + (cp[B.BP_KPE] * vmtc if lmtc > 0.0 else 0.0)
     return fs * fxb + B.passive_force(lmtc, cp[B.BP_KPE], cp[B.BP_FPE0])
-
-
-@njit(MUSCLE_RHS_SIG, cache=True)
-def hill_rhs(t, y, l, v, drive, cp, dy, out):
-    """hill: dlcerel/dt of one MTC (SEE in series, PEE parallel) at length lmtc_ref + l lce_opt, q = drive[0]."""
-    lceopt = cp[H_LCEOPT]
-    lcerel = y[0]
-    lce = lcerel * lceopt
-    lmtc = cp[H_LREF] + l * lceopt
-    fse = spring_force(lmtc - lce, cp[H_LSE0], cp[H_KSE])
-    fpe = spring_force(lce, cp[H_LPE0], cp[H_KPE]) if cp[H_PEE] != 0.0 else 0.0
-    fce = max(fse - fpe, 0.0)
-    fl = force_length(lcerel, cp[H_WIDTH], int(cp[H_FLFORM]), cp[H_FLOOR])
-    q = max(drive[0], 1e-6)
-    vrel = hill_velocity(fce / cp[H_FMAX], q, fl, lcerel, cp[H_AREL], cp[H_BREL], cp[H_SLOPFAC], cp[H_FASYMPT],
-                         cp[H_SLOPLIN], int(cp[H_FVFORM]))
-    dy[0] = vrel
-    out[0], out[1] = lcerel, vrel
-    out[2] = spring_stiffness(lmtc - lce, cp[H_LSE0], cp[H_KSE]) * (v - vrel) * lceopt / cp[H_FMAX]
-    return fse / cp[H_FMAX]
-
-
-def hill_cp(mp_row, ip, factor):
-    """Hill fibre parameters of one jump muscle: its own row, SEE stiffness times `factor`, lcerel = 1 at q = 1."""
-    from ..model import params as P
-    import numpy as np
-    cp = np.zeros(N_HCP)
-    cp[H_LCEOPT], cp[H_LSE0] = mp_row[P.MP_LCEOPT], mp_row[P.MP_LSE0]
-    cp[H_KSE] = mp_row[P.MP_KSE] * factor
-    cp[H_LPE0], cp[H_KPE], cp[H_FMAX] = mp_row[P.MP_LPE0], mp_row[P.MP_KPE], mp_row[P.MP_FMAX]
-    cp[H_WIDTH], cp[H_FLOOR] = mp_row[P.MP_WIDTH], mp_row[P.MP_FL_FLOOR]
-    cp[H_AREL], cp[H_BREL], cp[H_SLOPFAC] = mp_row[P.MP_AREL], mp_row[P.MP_BREL], mp_row[P.MP_SLOPFAC]
-    cp[H_FASYMPT], cp[H_SLOPLIN] = mp_row[P.MP_FASYMPT], mp_row[P.MP_SLOPLIN]
-    cp[H_FLFORM], cp[H_FVFORM], cp[H_PEE] = ip[P.IP_FL], ip[P.IP_FV], ip[P.IP_PEE]
-    lce = cp[H_LCEOPT]
-    fpe = spring_force(lce, cp[H_LPE0], cp[H_KPE]) if cp[H_PEE] else 0.0
-    cp[H_LREF] = lce + cp[H_LSE0] + math.sqrt((cp[H_FMAX] + fpe) / cp[H_KSE])
-    return cp

@@ -220,8 +220,9 @@ def bin_moments(n, k_lo, k_hi, x_lo, dx, s, ps):
 
 
 @njit(cache=True)
-def full_run(tb, lb, drive, cp, n0, x_lo, dx, x_sup, drop, dt, rec_every, state0, rec, info):
-    """The full biophysical model along the length path with the split step (model.md §13.8); rows every rec_every."""
+def full_run(tb, lb, drive, cp, n0, x_lo, dx, x_sup, drop, seg_dt, rec_dt, state0, rec, info):
+    """The full biophysical model along the length path with the split step (model.md §13.8); steps seg_dt[k] in
+    segment k, rows every rec_dt (and at every breakpoint)."""
     g = cp[B.BP_GAMMA]
     f, w, k11, k12, k21, k22 = cp[B.BP_F], cp[B.BP_W], cp[B.BP_K11], cp[B.BP_K12], cp[B.BP_K21], cp[B.BP_K22]
     kon, koff, kc = cp[B.BP_KON], cp[B.BP_KOFF], cp[B.BP_KCOOP]
@@ -253,8 +254,9 @@ def full_run(tb, lb, drive, cp, n0, x_lo, dx, x_sup, drop, dt, rec_every, state0
     for seg in range(tb.size - 1):
         ta, tz = tb[seg], tb[seg + 1]
         v = (lb[seg + 1] - lb[seg]) / (tz - ta) if tz > ta else 0.0
-        nsteps = max(1, int(math.ceil((tz - ta) / dt - 1e-9)))
+        nsteps = max(1, int(math.ceil((tz - ta) / seg_dt[seg] - 1e-9)))
         h = (tz - ta) / nsteps
+        rec_every = max(1, int(round(rec_dt / h)))
         for i in range(nsteps + 1):
             t = ta + i * h
             lm = (lb[seg] + v * (t - ta)) * g

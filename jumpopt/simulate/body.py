@@ -11,7 +11,7 @@ from ..model import params as P
 from ..model.geometry import joint_moments, mtc_kinematics
 from ..model.skeleton import com_kinematics, heel_moment, segment_accelerations
 from ..model.tendon import spring_force, spring_stiffness
-from .layout import (W_COMVX, W_COMVY, W_COMX, W_COMY, W_FX, W_FY, W_LMTC, W_MOM, W_Q, W_STIM, Y_GAMMA, Y_PHI,
+from .layout import (NM, W_COMVX, W_COMVY, W_COMX, W_COMY, W_FX, W_FY, W_LMTC, W_MOM, W_Q, W_STIM, Y_GAMMA, Y_PHI,
                      Y_PHID)
 
 
@@ -36,8 +36,8 @@ def mtc_springs(lmtc, lce, mp, ip, m):
 @njit(cache=True)
 def active_state(y, lcerel, mp, ip, w):
     """q per muscle from gamma (Lemaire §5.2 or Hatze §5.1, which needs lcerel); stored in w."""
-    q = np.empty(6)
-    for m in range(6):
+    q = np.empty(NM)
+    for m in range(NM):
         gamma = y[Y_GAMMA + m]
         if ip[P.IP_ACTIVATION] == P.ACT_LEMAIRE:
             q[m] = act.lemaire_q(gamma, mp[m, P.MP_ACT_K], mp[m, P.MP_ACT_N], mp[m, P.MP_QMIN])
@@ -51,7 +51,7 @@ def active_state(y, lcerel, mp, ip, w):
 @njit(cache=True)
 def activation_rates(y, stim, mp, ip, dy, w):
     """dgamma/dt per muscle into dy (Lemaire or Hatze form); STIM stored in w."""
-    for m in range(6):
+    for m in range(NM):
         gamma = y[Y_GAMMA + m]
         if ip[P.IP_ACTIVATION] == P.ACT_LEMAIRE:
             dy[Y_GAMMA + m] = act.lemaire_dgamma(stim[m], gamma, mp[m, P.MP_TAU_ACT], mp[m, P.MP_TAU_DEACT])
@@ -84,5 +84,5 @@ def skeleton_rates(y, fse, r, lmtc, sp, ip, dy, w):
     w[W_FX] = mtot * com[4]
     w[W_FY] = mtot * (com[5] + g)
     w[W_COMX], w[W_COMY], w[W_COMVX], w[W_COMVY] = com[0], com[1], com[2], com[3]
-    for mu in range(6):
+    for mu in range(NM):
         w[W_LMTC + mu] = lmtc[mu]

@@ -1,7 +1,9 @@
-"""The Hill-type CE kernel: one rhs for the whole jump (model.md §4).
+"""The Hill-type CE (model.md §4): per-muscle functions, and the jump kernel composed from them (§10).
 
 CE state: lcerel per muscle. F_CE = max(F_SE - F_PE, 0) (SEE and CE in series, PEE parallel to the CE);
 the F-v relation is inverted for vcerel (§4.4 / §4.5). No internal state between steps (z is empty).
+Per-muscle seam (§10, §13.7): `muscle_lcerel` and `muscle_rhs` take muscle m's MTC length, velocity and
+active state and return its SEE force; the jump's `rhs` and the fibre task compose them.
 """
 import numpy as np
 from numba import njit
@@ -10,35 +12,51 @@ from ..model import params as P
 from ..model.hill import force_length, hill_velocity
 from ..model.tendon import spring_force
 from .body import activation_rates, active_state, muscle_geometry, skeleton_rates
-from .layout import (ADVANCE_SIG, RHS_SIG, W_FCE, W_FPE, W_FSE, W_LCEREL, W_VCEREL, Y_CE, Y_WORK)
+from .layout import (ADVANCE_SIG, NM, RHS_SIG, W_FCE, W_FPE, W_FSE, W_LCEREL, W_VCEREL, Y_CE, Y_WORK)
 
 N_STATES = 6            # lcerel per muscle
 N_Z = 0
 
 
+@njit(cache=True)
+def muscle_lcerel(m, y, z, mp, cp):
+    """lcerel of muscle m (its CE state)."""
+    return y[Y_CE + m]
+
+
+@njit(cache=True)
+def muscle_rhs(m, t, y, z, lmtc, vmtc, q, mp, cp, ip, dy, w):
+    """Muscle m at MTC length lmtc (m) and active state q: dlcerel/dt and CE work rate into dy, w; returns F_SE (N)."""
+    lce_opt = mp[m, P.MP_LCEOPT]
+    lcerel = y[Y_CE + m]
+    lce = lcerel * lce_opt
+    fse = spring_force(lmtc - lce, mp[m, P.MP_LSE0], mp[m, P.MP_KSE])
+    fpe = spring_force(lce, mp[m, P.MP_LPE0], mp[m, P.MP_KPE]) if ip[P.IP_PEE] == 1 else 0.0
+    fce = max(fse - fpe, 0.0)
+    fl = force_length(lcerel, mp[m, P.MP_WIDTH], ip[P.IP_FL], mp[m, P.MP_FL_FLOOR])
+    vcerel = hill_velocity(fce / mp[m, P.MP_FMAX], q, fl, lcerel, mp[m, P.MP_AREL], mp[m, P.MP_BREL],
+                           mp[m, P.MP_SLOPFAC], mp[m, P.MP_FASYMPT], mp[m, P.MP_SLOPLIN], ip[P.IP_FV])
+    dy[Y_CE + m] = vcerel
+    dy[Y_WORK + m] = -fce * vcerel * lce_opt
+    w[W_LCEREL + m] = lcerel
+    w[W_VCEREL + m] = vcerel
+    w[W_FSE + m] = fse
+    w[W_FCE + m] = fce
+    w[W_FPE + m] = fpe
+    return fse
+
+
 @njit(RHS_SIG, cache=True)
 def rhs(t, y, z, stim, sp, mp, cp, ip, dy, w):
-    """Derivative of the Hill-model state: skeleton, gamma, CE work, lcerel."""
+    """The jump: skeleton, gamma, CE work and lcerel, composed from the per-muscle functions."""
     lmtc, vmtc, r = muscle_geometry(y, mp)
-    lcerel = y[Y_CE:Y_CE + 6]
+    lcerel = np.empty(NM)
+    for m in range(NM):
+        lcerel[m] = muscle_lcerel(m, y, z, mp, cp)
     q = active_state(y, lcerel, mp, ip, w)
-    fse = np.empty(6)
-    for m in range(6):
-        lce_opt = mp[m, P.MP_LCEOPT]
-        lce = lcerel[m] * lce_opt
-        fse[m] = spring_force(lmtc[m] - lce, mp[m, P.MP_LSE0], mp[m, P.MP_KSE])
-        fpe = spring_force(lce, mp[m, P.MP_LPE0], mp[m, P.MP_KPE]) if ip[P.IP_PEE] == 1 else 0.0
-        fce = max(fse[m] - fpe, 0.0)
-        fl = force_length(lcerel[m], mp[m, P.MP_WIDTH], ip[P.IP_FL], mp[m, P.MP_FL_FLOOR])
-        vcerel = hill_velocity(fce / mp[m, P.MP_FMAX], q[m], fl, lcerel[m], mp[m, P.MP_AREL], mp[m, P.MP_BREL],
-                               mp[m, P.MP_SLOPFAC], mp[m, P.MP_FASYMPT], mp[m, P.MP_SLOPLIN], ip[P.IP_FV])
-        dy[Y_CE + m] = vcerel
-        dy[Y_WORK + m] = -fce * vcerel * lce_opt
-        w[W_LCEREL + m] = lcerel[m]
-        w[W_VCEREL + m] = vcerel
-        w[W_FSE + m] = fse[m]
-        w[W_FCE + m] = fce
-        w[W_FPE + m] = fpe
+    fse = np.empty(NM)
+    for m in range(NM):
+        fse[m] = muscle_rhs(m, t, y, z, lmtc[m], vmtc[m], q[m], mp, cp, ip, dy, w)
     activation_rates(y, stim, mp, ip, dy, w)
     skeleton_rates(y, fse, r, lmtc, sp, ip, dy, w)
 

@@ -31,7 +31,7 @@ from ..model import params as P
 from ..model.hill import force_length
 from ..model.huxley import bin_grid, bin_rate, force_normaliser, n_iso_vec, HuxleyRates
 from .body import activation_rates, active_state, mtc_springs, muscle_geometry, skeleton_rates
-from .layout import (ADVANCE_SIG, N_SHARED, RHS_SIG, ST_DIVERGED, ST_GRID_EXHAUSTED, ST_OK, W_EXTRA, W_FCE, W_FPE, W_FSE,
+from .layout import (ADVANCE_SIG, NM, N_SHARED, RHS_SIG, ST_DIVERGED, ST_GRID_EXHAUSTED, ST_OK, W_EXTRA, W_FCE, W_FPE, W_FSE,
                      W_LCEREL, W_VCEREL, Y_WORK)
 from .registry import CESetup
 
@@ -46,13 +46,6 @@ MAX_IMBALANCE = 0.05     # |F_SE - F_CE - F_PE| / Fmax above this: the explicit 
 
 
 @njit(cache=True)
-def muscle_length(y, mp, m):
-    """MTC length of muscle m (m)."""
-    lmtc, _, _ = muscle_geometry(y, mp)
-    return lmtc[m]
-
-
-@njit(cache=True)
 def support_range(shift, x0_start, dx, eps, nbins):
     """Index range (lo, hi) of the bins whose current x = x0 + shift lies in the support [-eps, 1 + eps] of f."""
     lo = int(math.floor((-eps - shift - x0_start) / dx))
@@ -60,101 +53,126 @@ def support_range(shift, x0_start, dx, eps, nbins):
     return lo, hi
 
 
+@njit(cache=True)
+def muscle_lcerel(m, y, z, mp, cp):
+    """lcerel of muscle m (from its lce state)."""
+    return y[int(cp[CP_MUS + MB * m + M_YOFF]) + B_LCE] / mp[m, P.MP_LCEOPT]
+
+
+@njit(cache=True)
+def muscle_rhs(m, t, y, z, lmtc, vmtc, q, mp, cp, ip, dy, w):
+    """Muscle m at MTC length lmtc (m), velocity vmtc (m/s), active state q: lce, detachment, bin rates; F_SE (N)."""
+    f1, g1, g2, g3, eps, sf, dx = cp[CP_F1], cp[CP_G1], cp[CP_G2], cp[CP_G3], cp[CP_EPS], cp[CP_SF], cp[CP_DX]
+    base = CP_MUS + MB * m
+    off, nb = int(cp[base + M_YOFF]), int(cp[base + M_NBINS])
+    x0s, kf = cp[base + M_X0], cp[base + M_KF]
+    lce_opt = mp[m, P.MP_LCEOPT]
+    lce = y[off + B_LCE]
+    lcerel = lce / lce_opt
+    shift = sf * (lcerel - cp[base + M_LCEREL0])
+    a = q * force_length(lcerel, mp[m, P.MP_WIDTH], ip[P.IP_FL], mp[m, P.MP_FL_FLOOR])
+    n = y[off + B_BINS:off + B_BINS + nb]
+    dn = dy[off + B_BINS:off + B_BINS + nb]
+    dn[:] = 0.0
+    s_lo, s_hi = support_range(shift, x0s, dx, eps, nb)
+    lo = max(0, min(s_lo, int(z[2 * m])))
+    hi = min(nb - 1, max(s_hi, int(z[2 * m + 1])))
+    sum_n = 0.0
+    sum_xn = 0.0
+    sum_xdn = 0.0
+    sum_gn = 0.0
+    for i in range(lo, hi + 1):
+        x = x0s + i * dx + shift
+        rate, g = bin_rate(n[i], x, a, f1, g1, g2, g3, eps)
+        dn[i] = rate
+        sum_n += n[i]
+        sum_xn += x * n[i]
+        sum_xdn += x * rate
+        sum_gn += g * n[i]
+    fce = kf * sum_xn
+    fse, kse, fpe, kpe = mtc_springs(lmtc, lce, mp, ip, m)
+    den = kf * (sf / lce_opt) * sum_n + kse + kpe
+    lcedot = (kse * vmtc - kf * sum_xdn) / den if den > 0.0 else vmtc
+    dy[off + B_LCE] = lcedot
+    dy[off + B_DETACH] = sum_gn / cp[base + M_ISO]
+    dy[Y_WORK + m] = -fce * lcedot
+    w[W_LCEREL + m] = lcerel
+    w[W_VCEREL + m] = lcedot / lce_opt
+    w[W_FSE + m] = fse
+    w[W_FCE + m] = fce
+    w[W_FPE + m] = fpe
+    w[W_DETACH + m] = sum_gn / cp[base + M_ISO]
+    w[W_BALANCE + m] = fse - fce - fpe
+    return fse
+
+
 @njit(RHS_SIG, cache=True)
 def rhs(t, y, z, stim, sp, mp, cp, ip, dy, w):
-    """Derivative of the Huxley-model state: skeleton, gamma, CE work, and per muscle lce, detachment, bins."""
+    """The jump: skeleton, gamma, CE work and per muscle lce, detachment, bins, from the per-muscle functions."""
     lmtc, vmtc, r = muscle_geometry(y, mp)
-    lcerel = np.empty(6)
-    for m in range(6):
-        lcerel[m] = y[int(cp[CP_MUS + MB * m + M_YOFF]) + B_LCE] / mp[m, P.MP_LCEOPT]
+    lcerel = np.empty(NM)
+    for m in range(NM):
+        lcerel[m] = muscle_lcerel(m, y, z, mp, cp)
     q = active_state(y, lcerel, mp, ip, w)
-    f1, g1, g2, g3, eps, sf, dx = cp[CP_F1], cp[CP_G1], cp[CP_G2], cp[CP_G3], cp[CP_EPS], cp[CP_SF], cp[CP_DX]
-    fse = np.empty(6)
-    for m in range(6):
-        base = CP_MUS + MB * m
-        off, nb = int(cp[base + M_YOFF]), int(cp[base + M_NBINS])
-        x0s, kf = cp[base + M_X0], cp[base + M_KF]
-        lce_opt = mp[m, P.MP_LCEOPT]
-        lce = y[off + B_LCE]
-        shift = sf * (lcerel[m] - cp[base + M_LCEREL0])
-        a = q[m] * force_length(lcerel[m], mp[m, P.MP_WIDTH], ip[P.IP_FL], mp[m, P.MP_FL_FLOOR])
-        n = y[off + B_BINS:off + B_BINS + nb]
-        dn = dy[off + B_BINS:off + B_BINS + nb]
-        dn[:] = 0.0
-        s_lo, s_hi = support_range(shift, x0s, dx, eps, nb)
-        lo = max(0, min(s_lo, int(z[2 * m])))
-        hi = min(nb - 1, max(s_hi, int(z[2 * m + 1])))
-        sum_n = 0.0
-        sum_xn = 0.0
-        sum_xdn = 0.0
-        sum_gn = 0.0
-        for i in range(lo, hi + 1):
-            x = x0s + i * dx + shift
-            rate, g = bin_rate(n[i], x, a, f1, g1, g2, g3, eps)
-            dn[i] = rate
-            sum_n += n[i]
-            sum_xn += x * n[i]
-            sum_xdn += x * rate
-            sum_gn += g * n[i]
-        fce = kf * sum_xn
-        fse[m], kse, fpe, kpe = mtc_springs(lmtc[m], lce, mp, ip, m)
-        den = kf * (sf / lce_opt) * sum_n + kse + kpe
-        lcedot = (kse * vmtc[m] - kf * sum_xdn) / den if den > 0.0 else vmtc[m]
-        dy[off + B_LCE] = lcedot
-        dy[off + B_DETACH] = sum_gn / cp[base + M_ISO]
-        dy[Y_WORK + m] = -fce * lcedot
-        w[W_LCEREL + m] = lcerel[m]
-        w[W_VCEREL + m] = lcedot / lce_opt
-        w[W_FSE + m] = fse[m]
-        w[W_FCE + m] = fce
-        w[W_FPE + m] = fpe
-        w[W_DETACH + m] = sum_gn / cp[base + M_ISO]
-        w[W_BALANCE + m] = fse[m] - fce - fpe
+    fse = np.empty(NM)
+    for m in range(NM):
+        fse[m] = muscle_rhs(m, t, y, z, lmtc[m], vmtc[m], q[m], mp, cp, ip, dy, w)
     activation_rates(y, stim, mp, ip, dy, w)
     skeleton_rates(y, fse, r, lmtc, sp, ip, dy, w)
+
+
+@njit(cache=True)
+def muscle_advance(m, y1, z_new, lmtc, mp, cp, ip):
+    """Muscle m after an accepted step (MTC length lmtc, m): prune bins in y1, store the non-zero range in z_new."""
+    sf, dx, eps, prune = cp[CP_SF], cp[CP_DX], cp[CP_EPS], cp[CP_PRUNE]
+    base = CP_MUS + MB * m
+    off, nb = int(cp[base + M_YOFF]), int(cp[base + M_NBINS])
+    x0s = cp[base + M_X0]
+    lcerel = y1[off + B_LCE] / mp[m, P.MP_LCEOPT]
+    shift = sf * (lcerel - cp[base + M_LCEREL0])
+    s_lo, s_hi = support_range(shift, x0s, dx, eps, nb)
+    if s_lo < 0 or s_hi > nb - 1:
+        return ST_GRID_EXHAUSTED
+    n = y1[off + B_BINS:off + B_BINS + nb]
+    lo = max(0, min(s_lo, int(z_new[2 * m])))
+    hi = min(nb - 1, max(s_hi, int(z_new[2 * m + 1])))
+    nmax = 0.0
+    sum_xn = 0.0
+    for i in range(lo, hi + 1):
+        nmax = max(nmax, abs(n[i]))
+        sum_xn += (x0s + i * dx + shift) * n[i]
+    # an unstable explicit step shows as lost force balance long before it overflows (A.9)
+    lce = y1[off + B_LCE]
+    fse, _, fpe, _ = mtc_springs(lmtc, lce, mp, ip, m)
+    imbalance = fse - cp[base + M_KF] * sum_xn - fpe
+    if not abs(imbalance) <= MAX_IMBALANCE * mp[m, P.MP_FMAX]:
+        return ST_DIVERGED
+    threshold = prune * nmax
+    first = nb
+    last = -1
+    for i in range(lo, hi + 1):
+        if (i < s_lo or i > s_hi) and abs(n[i]) < threshold:
+            n[i] = 0.0
+        elif n[i] != 0.0:
+            first = min(first, i)
+            last = max(last, i)
+    if last < 0:
+        first, last = s_lo, s_hi
+    z_new[2 * m] = first
+    z_new[2 * m + 1] = last
+    return ST_OK
 
 
 @njit(ADVANCE_SIG, cache=True)
 def advance(t0, y0, t1, y1, z, z_new, stim, sp, mp, cp, ip):
     """After an accepted step: prune negligible bins outside the support (in y1) and store the non-zero ranges in z."""
-    sf, dx, eps, prune = cp[CP_SF], cp[CP_DX], cp[CP_EPS], cp[CP_PRUNE]
-    for m in range(6):
-        base = CP_MUS + MB * m
-        off, nb = int(cp[base + M_YOFF]), int(cp[base + M_NBINS])
-        x0s = cp[base + M_X0]
-        lcerel = y1[off + B_LCE] / mp[m, P.MP_LCEOPT]
-        shift = sf * (lcerel - cp[base + M_LCEREL0])
-        s_lo, s_hi = support_range(shift, x0s, dx, eps, nb)
-        if s_lo < 0 or s_hi > nb - 1:
-            return ST_GRID_EXHAUSTED
-        n = y1[off + B_BINS:off + B_BINS + nb]
-        lo = max(0, min(s_lo, int(z[2 * m])))
-        hi = min(nb - 1, max(s_hi, int(z[2 * m + 1])))
-        nmax = 0.0
-        sum_xn = 0.0
-        for i in range(lo, hi + 1):
-            nmax = max(nmax, abs(n[i]))
-            sum_xn += (x0s + i * dx + shift) * n[i]
-        # an unstable explicit step shows as lost force balance long before it overflows (A.9)
-        lce = y1[off + B_LCE]
-        lmtc = muscle_length(y1, mp, m)
-        fse, _, fpe, _ = mtc_springs(lmtc, lce, mp, ip, m)
-        imbalance = fse - cp[base + M_KF] * sum_xn - fpe
-        if not abs(imbalance) <= MAX_IMBALANCE * mp[m, P.MP_FMAX]:
-            return ST_DIVERGED
-        threshold = prune * nmax
-        first = nb
-        last = -1
-        for i in range(lo, hi + 1):
-            if (i < s_lo or i > s_hi) and abs(n[i]) < threshold:
-                n[i] = 0.0
-            elif n[i] != 0.0:
-                first = min(first, i)
-                last = max(last, i)
-        if last < 0:
-            first, last = s_lo, s_hi
-        z_new[2 * m] = first
-        z_new[2 * m + 1] = last
+    lmtc, _, _ = muscle_geometry(y1, mp)
+    for m in range(NM):
+        z_new[2 * m] = z[2 * m]
+        z_new[2 * m + 1] = z[2 * m + 1]
+        status = muscle_advance(m, y1, z_new, lmtc[m], mp, cp, ip)
+        if status != ST_OK:
+            return status
     return ST_OK
 
 

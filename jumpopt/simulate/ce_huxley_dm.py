@@ -34,7 +34,7 @@ from ..model import params as P
 from ..model.hill import force_length
 from ..model.moments import DMRates, moments_from_shape, shape_rates, steady_shape, true_iso_moments
 from .body import activation_rates, active_state, mtc_springs, muscle_geometry, skeleton_rates
-from .layout import (ADVANCE_SIG, N_SHARED, RHS_SIG, W_EXTRA, W_FCE, W_FPE, W_FSE, W_LCEREL, W_VCEREL, Y_WORK)
+from .layout import (ADVANCE_SIG, NM, N_SHARED, RHS_SIG, W_EXTRA, W_FCE, W_FPE, W_FSE, W_LCEREL, W_VCEREL, Y_WORK)
 from .registry import CESetup
 
 # cp layout: rates, source moments, quadrature size, per-muscle blocks, then the blend table (6 nq values)
@@ -48,47 +48,61 @@ NB = 5
 W_DETACH, W_BALANCE = W_EXTRA, W_EXTRA + 6
 
 
-@njit(RHS_SIG, cache=True)
-def rhs(t, y, z, stim, sp, mp, cp, ip, dy, w):
-    """Derivative of the DM state: skeleton, gamma, CE work, and per muscle lce, ln Q0, p, ln sigma^2, detachment."""
-    lmtc, vmtc, r = muscle_geometry(y, mp)
-    lcerel = np.empty(6)
-    for m in range(6):
-        lcerel[m] = y[int(cp[CP_MUS + MB * m + M_YOFF]) + B_LCE] / mp[m, P.MP_LCEOPT]
-    q = active_state(y, lcerel, mp, ip, w)
+@njit(cache=True)
+def muscle_lcerel(m, y, z, mp, cp):
+    """lcerel of muscle m (from its lce state)."""
+    return y[int(cp[CP_MUS + MB * m + M_YOFF]) + B_LCE] / mp[m, P.MP_LCEOPT]
+
+
+@njit(cache=True)
+def muscle_rhs(m, t, y, z, lmtc, vmtc, q, mp, cp, ip, dy, w):
+    """Muscle m at MTC length lmtc (m), velocity vmtc (m/s), active state q: its DM rates into dy; returns F_SE (N)."""
     f1, g1, g2, g3, eps, sf = cp[CP_F1], cp[CP_G1], cp[CP_G2], cp[CP_G3], cp[CP_EPS], cp[CP_SF]
     s0, s1, s2 = cp[CP_S0], cp[CP_S1], cp[CP_S2]
     nq = int(cp[CP_NQ])
     tab = cp[CP_TAB:CP_TAB + 6 * nq]
-    fse = np.empty(6)
-    for m in range(6):
-        base = CP_MUS + MB * m
-        off, kf = int(cp[base + M_YOFF]), cp[base + M_KF]
-        lce_opt = mp[m, P.MP_LCEOPT]
-        lce = y[off + B_LCE]
-        lq0, p, lvar = y[off + B_LQ0], y[off + B_P], y[off + B_LVAR]
-        a = q[m] * force_length(lcerel[m], mp[m, P.MP_WIDTH], ip[P.IP_FL], mp[m, P.MP_FL_FLOOR])
-        dlq0, dp, dlvar, k1, detach = shape_rates(lq0, p, lvar, a, s0, s1, s2, f1, g1, g2, g3, eps, tab, nq)
-        q0 = math.exp(min(max(lq0, -300.0), 300.0))     # as in shape_rates
-        fce = kf * q0 * p
-        fse[m], kse, fpe, kpe = mtc_springs(lmtc[m], lce, mp, ip, m)
-        den = kf * (sf / lce_opt) * q0 + kse + kpe
-        balance = fse[m] - fce - fpe
-        lcedot = (kse * vmtc[m] - kf * k1 + cp[CP_BETA] * balance) / den if den > 0.0 else vmtc[m]
-        u = sf * lcedot / lce_opt
-        dy[off + B_LCE] = lcedot
-        dy[off + B_LQ0] = dlq0
-        dy[off + B_P] = dp + u
-        dy[off + B_LVAR] = dlvar
-        dy[off + B_DETACH] = detach / cp[base + M_ISO]
-        dy[Y_WORK + m] = -fce * lcedot
-        w[W_LCEREL + m] = lcerel[m]
-        w[W_VCEREL + m] = lcedot / lce_opt
-        w[W_FSE + m] = fse[m]
-        w[W_FCE + m] = fce
-        w[W_FPE + m] = fpe
-        w[W_DETACH + m] = detach / cp[base + M_ISO]
-        w[W_BALANCE + m] = balance
+    base = CP_MUS + MB * m
+    off, kf = int(cp[base + M_YOFF]), cp[base + M_KF]
+    lce_opt = mp[m, P.MP_LCEOPT]
+    lce = y[off + B_LCE]
+    lcerel = lce / lce_opt
+    lq0, p, lvar = y[off + B_LQ0], y[off + B_P], y[off + B_LVAR]
+    a = q * force_length(lcerel, mp[m, P.MP_WIDTH], ip[P.IP_FL], mp[m, P.MP_FL_FLOOR])
+    dlq0, dp, dlvar, k1, detach = shape_rates(lq0, p, lvar, a, s0, s1, s2, f1, g1, g2, g3, eps, tab, nq)
+    q0 = math.exp(min(max(lq0, -300.0), 300.0))     # as in shape_rates
+    fce = kf * q0 * p
+    fse, kse, fpe, kpe = mtc_springs(lmtc, lce, mp, ip, m)
+    den = kf * (sf / lce_opt) * q0 + kse + kpe
+    balance = fse - fce - fpe
+    lcedot = (kse * vmtc - kf * k1 + cp[CP_BETA] * balance) / den if den > 0.0 else vmtc
+    u = sf * lcedot / lce_opt
+    dy[off + B_LCE] = lcedot
+    dy[off + B_LQ0] = dlq0
+    dy[off + B_P] = dp + u
+    dy[off + B_LVAR] = dlvar
+    dy[off + B_DETACH] = detach / cp[base + M_ISO]
+    dy[Y_WORK + m] = -fce * lcedot
+    w[W_LCEREL + m] = lcerel
+    w[W_VCEREL + m] = lcedot / lce_opt
+    w[W_FSE + m] = fse
+    w[W_FCE + m] = fce
+    w[W_FPE + m] = fpe
+    w[W_DETACH + m] = detach / cp[base + M_ISO]
+    w[W_BALANCE + m] = balance
+    return fse
+
+
+@njit(RHS_SIG, cache=True)
+def rhs(t, y, z, stim, sp, mp, cp, ip, dy, w):
+    """The jump: skeleton, gamma, CE work and the DM blocks, composed from the per-muscle functions."""
+    lmtc, vmtc, r = muscle_geometry(y, mp)
+    lcerel = np.empty(NM)
+    for m in range(NM):
+        lcerel[m] = muscle_lcerel(m, y, z, mp, cp)
+    q = active_state(y, lcerel, mp, ip, w)
+    fse = np.empty(NM)
+    for m in range(NM):
+        fse[m] = muscle_rhs(m, t, y, z, lmtc[m], vmtc[m], q[m], mp, cp, ip, dy, w)
     activation_rates(y, stim, mp, ip, dy, w)
     skeleton_rates(y, fse, r, lmtc, sp, ip, dy, w)
 

@@ -32,7 +32,7 @@ from ..model.hill import force_length
 from ..model.huxley import HuxleyRates, n_iso_vec, rate_f, rate_g
 from ..model.tendon import spring_force, spring_stiffness
 from .body import activation_rates, active_state, muscle_geometry, skeleton_rates
-from .layout import (ADVANCE_SIG, RHS_SIG, ST_OK, ST_WINDOW_OVERFLOW, W_EXTRA, W_FCE, W_FPE, W_FSE, W_LCEREL,
+from .layout import (ADVANCE_SIG, NM, RHS_SIG, ST_OK, ST_WINDOW_OVERFLOW, W_EXTRA, W_FCE, W_FPE, W_FSE, W_LCEREL,
                      W_VCEREL, Y_WORK)
 from .registry import CESetup
 
@@ -119,49 +119,63 @@ def ce_force_coefficients(kf, sf, lce_opt, lce_init, m0, m1):
     return kf * m1 - B * lce_init, B
 
 
-@njit(RHS_SIG, cache=True)
-def rhs(t, y, z, stim, sp, mp, cp, ip, dy, w):
-    """Skeleton and activation with the CE as its moments evolving linearly from the step start; lce algebraic."""
-    lmtc, vmtc, r = muscle_geometry(y, mp)
+@njit(cache=True)
+def muscle_lcerel(m, y, z, mp, cp):
+    """lcerel of muscle m (its CE length at the step start, in z)."""
+    return z[block(m, int(cp[CP_WCAP])) + H_LCE] / mp[m, P.MP_LCEOPT]
+
+
+@njit(cache=True)
+def muscle_rhs(m, t, y, z, lmtc, vmtc, q, mp, cp, ip, dy, w):
+    """Muscle m within a step: moments linear from the step start, lce algebraic; CE work rate, w; returns F_SE (N)."""
     wcap = int(cp[CP_WCAP])
     sf = cp[CP_SF]
     dt0 = t - z[Z_T0]
-    lcerel = np.empty(6)
-    for m in range(6):
-        lcerel[m] = z[block(m, wcap) + H_LCE] / mp[m, P.MP_LCEOPT]
+    b = block(m, wcap)
+    base = CP_MUS + MB * m
+    kf, lce_init, lce_opt = cp[base + M_KF], cp[base + M_LCE_INIT], mp[m, P.MP_LCEOPT]
+    lcerel = z[b + H_LCE] / lce_opt
+    fl0 = force_length(lcerel, mp[m, P.MP_WIDTH], ip[P.IP_FL], mp[m, P.MP_FL_FLOOR])
+    a_mid = 0.5 * (z[b + H_A] + q * fl0)
+    dm0 = a_mid * z[b + H_F0] - z[b + H_L0]
+    dm1 = a_mid * z[b + H_F1] - z[b + H_L1]
+    m0 = z[b + H_M0] + dt0 * dm0
+    m1 = z[b + H_M1] + dt0 * dm1
+    A, B = ce_force_coefficients(kf, sf, lce_opt, lce_init, m0, m1)
+    lse0, kse = mp[m, P.MP_LSE0], mp[m, P.MP_KSE]
+    lpe0, kpe = mp[m, P.MP_LPE0], (mp[m, P.MP_KPE] if ip[P.IP_PEE] == 1 else 0.0)
+    lce = solve_lce(lmtc, A, B, lse0, kse, lpe0, kpe, z[b + H_LCE], z[b + H_LSE])
+    fse = spring_force(lmtc - lce, lse0, kse)
+    fpe = spring_force(lce, lpe0, kpe)
+    fce = A + B * lce
+    # instantaneous velocity from the time derivative of the force balance (A.6 with these moments)
+    kse_l = spring_stiffness(lmtc - lce, lse0, kse)
+    kpe_l = spring_stiffness(lce, lpe0, kpe)
+    shift = sf * (lce - lce_init) / lce_opt
+    den = kse_l + B + kpe_l
+    lcedot = (kse_l * vmtc - kf * (dm1 + shift * dm0)) / den if den > 0.0 else vmtc
+    dy[Y_WORK + m] = -fce * lcedot
+    w[W_LCEREL + m] = lce / lce_opt
+    w[W_VCEREL + m] = lcedot / lce_opt
+    w[W_FSE + m] = fse
+    w[W_FCE + m] = fce
+    w[W_FPE + m] = fpe
+    w[W_DETACH + m] = z[b + H_D] / cp[base + M_ISO]
+    w[W_BALANCE + m] = fse - fce - fpe
+    return fse
+
+
+@njit(RHS_SIG, cache=True)
+def rhs(t, y, z, stim, sp, mp, cp, ip, dy, w):
+    """The jump: skeleton and activation with the per-muscle CE functions (moments from the step start)."""
+    lmtc, vmtc, r = muscle_geometry(y, mp)
+    lcerel = np.empty(NM)
+    for m in range(NM):
+        lcerel[m] = muscle_lcerel(m, y, z, mp, cp)
     q = active_state(y, lcerel, mp, ip, w)
-    fse = np.empty(6)
-    for m in range(6):
-        b = block(m, wcap)
-        base = CP_MUS + MB * m
-        kf, lce_init, lce_opt = cp[base + M_KF], cp[base + M_LCE_INIT], mp[m, P.MP_LCEOPT]
-        fl0 = force_length(lcerel[m], mp[m, P.MP_WIDTH], ip[P.IP_FL], mp[m, P.MP_FL_FLOOR])
-        a_mid = 0.5 * (z[b + H_A] + q[m] * fl0)
-        dm0 = a_mid * z[b + H_F0] - z[b + H_L0]
-        dm1 = a_mid * z[b + H_F1] - z[b + H_L1]
-        m0 = z[b + H_M0] + dt0 * dm0
-        m1 = z[b + H_M1] + dt0 * dm1
-        A, B = ce_force_coefficients(kf, sf, lce_opt, lce_init, m0, m1)
-        lse0, kse = mp[m, P.MP_LSE0], mp[m, P.MP_KSE]
-        lpe0, kpe = mp[m, P.MP_LPE0], (mp[m, P.MP_KPE] if ip[P.IP_PEE] == 1 else 0.0)
-        lce = solve_lce(lmtc[m], A, B, lse0, kse, lpe0, kpe, z[b + H_LCE], z[b + H_LSE])
-        fse[m] = spring_force(lmtc[m] - lce, lse0, kse)
-        fpe = spring_force(lce, lpe0, kpe)
-        fce = A + B * lce
-        # instantaneous velocity from the time derivative of the force balance (A.6 with these moments)
-        kse_l = spring_stiffness(lmtc[m] - lce, lse0, kse)
-        kpe_l = spring_stiffness(lce, lpe0, kpe)
-        shift = sf * (lce - lce_init) / lce_opt
-        den = kse_l + B + kpe_l
-        lcedot = (kse_l * vmtc[m] - kf * (dm1 + shift * dm0)) / den if den > 0.0 else vmtc[m]
-        dy[Y_WORK + m] = -fce * lcedot
-        w[W_LCEREL + m] = lce / lce_opt
-        w[W_VCEREL + m] = lcedot / lce_opt
-        w[W_FSE + m] = fse[m]
-        w[W_FCE + m] = fce
-        w[W_FPE + m] = fpe
-        w[W_DETACH + m] = z[b + H_D] / cp[base + M_ISO]
-        w[W_BALANCE + m] = fse[m] - fce - fpe
+    fse = np.empty(NM)
+    for m in range(NM):
+        fse[m] = muscle_rhs(m, t, y, z, lmtc[m], vmtc[m], q[m], mp, cp, ip, dy, w)
     activation_rates(y, stim, mp, ip, dy, w)
     skeleton_rates(y, fse, r, lmtc, sp, ip, dy, w)
 
@@ -212,110 +226,120 @@ def sweep(n_old, n_new, j0, j1, ja, jb, kb, dx, s0, s1, a0, a1, h, max_travel, f
     return m0, m1
 
 
-@njit(ADVANCE_SIG, cache=True)
-def advance(t0, y0, t1, y1, z, z_new, stim, sp, mp, cp, ip):
-    """Exact update of every window bin over the accepted step, lce from force balance, window upkeep."""
+@njit(cache=True)
+def muscle_advance(m, t0, t1, z, z_new, lmtc, q1, mp, cp, ip):
+    """Muscle m over an accepted step to MTC length lmtc (m) with active state q1: exact bin update, lce, window."""
     f1, g1, g2, g3, eps, sf, dx = cp[CP_F1], cp[CP_G1], cp[CP_G2], cp[CP_G3], cp[CP_EPS], cp[CP_SF], cp[CP_DX]
     wcap = int(cp[CP_WCAP])
     h = t1 - t0
+    b = block(m, wcap)
+    base = CP_MUS + MB * m
+    kf, lce_init, lce_opt = cp[base + M_KF], cp[base + M_LCE_INIT], mp[m, P.MP_LCEOPT]
+    lse0, kse = mp[m, P.MP_LSE0], mp[m, P.MP_KSE]
+    lpe0, kpe = mp[m, P.MP_LPE0], (mp[m, P.MP_KPE] if ip[P.IP_PEE] == 1 else 0.0)
+    kb, ja, jb = int(z[b + H_KB]), int(z[b + H_JA]), int(z[b + H_JB])
+    lce0, a0 = z[b + H_LCE], z[b + H_A]
+    s0 = sf * (lce0 - lce_init) / lce_opt
+    # predictor: the end length of the linear-moment model used by rhs
+    fl0 = force_length(lce0 / lce_opt, mp[m, P.MP_WIDTH], ip[P.IP_FL], mp[m, P.MP_FL_FLOOR])
+    a_mid = 0.5 * (a0 + q1 * fl0)
+    A, B = ce_force_coefficients(kf, sf, lce_opt, lce_init, z[b + H_M0] + h * (a_mid * z[b + H_F0] - z[b + H_L0]),
+                                 z[b + H_M1] + h * (a_mid * z[b + H_F1] - z[b + H_L1]))
+    lce1 = solve_lce(lmtc, A, B, lse0, kse, lpe0, kpe, lce0, z[b + H_LSE])
+    j0 = j1 = 0
+    for it in range(1 + int(cp[CP_NCORR])):
+        s1 = sf * (lce1 - lce_init) / lce_opt
+        a1 = q1 * force_length(lce1 / lce_opt, mp[m, P.MP_WIDTH], ip[P.IP_FL], mp[m, P.MP_FL_FLOOR])
+        lo0, hi0 = support_indices(s0, dx, eps, kb)
+        lo1, hi1 = support_indices(s1, dx, eps, kb)
+        j0, j1 = min(ja, lo0, lo1), max(jb, hi0, hi1)
+        if j0 < 0 or j1 > wcap - 1:
+            return ST_WINDOW_OVERFLOW
+        m0, m1 = sweep(z[b + NH:b + NH + wcap], z_new[b + NH:b + NH + wcap], j0, j1, ja, jb, kb, dx, s0, s1,
+                       a0, a1, h, cp[CP_TRAVEL], f1, g1, g2, g3, eps)
+        A, B = ce_force_coefficients(kf, sf, lce_opt, lce_init, m0, m1)
+        lce1 = solve_lce(lmtc, A, B, lse0, kse, lpe0, kpe, lce1, z[b + H_LSE])
+    s1 = sf * (lce1 - lce_init) / lce_opt
+    a1 = q1 * force_length(lce1 / lce_opt, mp[m, P.MP_WIDTH], ip[P.IP_FL], mp[m, P.MP_FL_FLOOR])
+    # rates at the end positions: the kinetic rates of the moments for the next step, and detachment
+    nmax = 0.0
+    sums = np.zeros(7)           # F0, F1, L0, L1, D, M0, M1
+    for j in range(j0, j1 + 1):
+        xi = (kb + j) * dx
+        n = z_new[b + NH + j]
+        f = rate_f(xi + s1, f1, eps)
+        g = rate_g(xi + s1, g1, g2, g3, eps)
+        sums[0] += f
+        sums[1] += xi * f
+        sums[2] += (f + g) * n
+        sums[3] += xi * (f + g) * n
+        sums[4] += g * n
+        sums[5] += n
+        sums[6] += xi * n
+        nmax = max(nmax, abs(n))
+    # leaving bins: outside the support and negligible, from both ends of the window
+    lo1, hi1 = support_indices(s1, dx, eps, kb)
+    thr = cp[CP_DROP] * nmax
+    drop_n, drop_xn, drop_max = z[b + H_DROP_N], z[b + H_DROP_XN], z[b + H_DROP_MAX]
+    while j0 < lo1 and abs(z_new[b + NH + j0]) < thr:
+        n = z_new[b + NH + j0]
+        xi = (kb + j0) * dx
+        drop_n += n
+        drop_xn += (xi + s1) * n
+        drop_max = max(drop_max, abs(n) / nmax if nmax > 0 else 0.0)
+        sums[5] -= n
+        sums[6] -= xi * n
+        j0 += 1
+    while j1 > hi1 and abs(z_new[b + NH + j1]) < thr:
+        n = z_new[b + NH + j1]
+        xi = (kb + j1) * dx
+        drop_n += n
+        drop_xn += (xi + s1) * n
+        drop_max = max(drop_max, abs(n) / nmax if nmax > 0 else 0.0)
+        sums[5] -= n
+        sums[6] -= xi * n
+        j1 -= 1
+    width = j1 - j0 + 1
+    margin = wcap // 8
+    if width > wcap - 2 * margin:
+        return ST_WINDOW_OVERFLOW
+    if j0 < margin or j1 > wcap - 1 - margin:          # re-centre the window in its buffer
+        start = (wcap - width) // 2
+        shift_j = start - j0
+        tmp = z_new[b + NH + j0:b + NH + j1 + 1].copy()
+        z_new[b + NH + start:b + NH + start + width] = tmp
+        kb -= shift_j
+        j0 += shift_j
+        j1 += shift_j
+    lse1 = lmtc - lce1
+    z_new[b + H_KB], z_new[b + H_JA], z_new[b + H_JB] = kb, j0, j1
+    z_new[b + H_LCE], z_new[b + H_LSE] = lce1, lse1
+    z_new[b + H_M0], z_new[b + H_M1] = sums[5], sums[6]
+    z_new[b + H_F0], z_new[b + H_F1], z_new[b + H_L0], z_new[b + H_L1] = sums[0], sums[1], sums[2], sums[3]
+    z_new[b + H_A] = a1
+    z_new[b + H_D] = sums[4]
+    z_new[b + H_DETACH] = z[b + H_DETACH] + 0.5 * h * (z[b + H_D] + sums[4]) / cp[base + M_ISO]
+    z_new[b + H_DROP_N], z_new[b + H_DROP_XN], z_new[b + H_DROP_MAX] = drop_n, drop_xn, drop_max
+    z_new[b + H_WMAX] = max(z[b + H_WMAX], width)
+    z_new[b + H_AMAX] = max(z[b + H_AMAX], a1)
+    return ST_OK
+
+
+@njit(ADVANCE_SIG, cache=True)
+def advance(t0, y0, t1, y1, z, z_new, stim, sp, mp, cp, ip):
+    """Exact update of every window bin over the accepted step, lce from force balance, window upkeep."""
+    wcap = int(cp[CP_WCAP])
     lmtc, _, _ = muscle_geometry(y1, mp)
-    lcerel1 = np.empty(6)
-    for m in range(6):
+    lcerel1 = np.empty(NM)
+    for m in range(NM):
         lcerel1[m] = z[block(m, wcap) + H_LCE] / mp[m, P.MP_LCEOPT]
     wq = np.zeros(80)
     q1 = active_state(y1, lcerel1, mp, ip, wq)
     z_new[Z_T0] = t1
-    for m in range(6):
-        b = block(m, wcap)
-        base = CP_MUS + MB * m
-        kf, lce_init, lce_opt = cp[base + M_KF], cp[base + M_LCE_INIT], mp[m, P.MP_LCEOPT]
-        lse0, kse = mp[m, P.MP_LSE0], mp[m, P.MP_KSE]
-        lpe0, kpe = mp[m, P.MP_LPE0], (mp[m, P.MP_KPE] if ip[P.IP_PEE] == 1 else 0.0)
-        kb, ja, jb = int(z[b + H_KB]), int(z[b + H_JA]), int(z[b + H_JB])
-        lce0, a0 = z[b + H_LCE], z[b + H_A]
-        s0 = sf * (lce0 - lce_init) / lce_opt
-        # predictor: the end length of the linear-moment model used by rhs
-        fl0 = force_length(lce0 / lce_opt, mp[m, P.MP_WIDTH], ip[P.IP_FL], mp[m, P.MP_FL_FLOOR])
-        a_mid = 0.5 * (a0 + q1[m] * fl0)
-        A, B = ce_force_coefficients(kf, sf, lce_opt, lce_init, z[b + H_M0] + h * (a_mid * z[b + H_F0] - z[b + H_L0]),
-                                     z[b + H_M1] + h * (a_mid * z[b + H_F1] - z[b + H_L1]))
-        lce1 = solve_lce(lmtc[m], A, B, lse0, kse, lpe0, kpe, lce0, z[b + H_LSE])
-        j0 = j1 = 0
-        for it in range(1 + int(cp[CP_NCORR])):
-            s1 = sf * (lce1 - lce_init) / lce_opt
-            a1 = q1[m] * force_length(lce1 / lce_opt, mp[m, P.MP_WIDTH], ip[P.IP_FL], mp[m, P.MP_FL_FLOOR])
-            lo0, hi0 = support_indices(s0, dx, eps, kb)
-            lo1, hi1 = support_indices(s1, dx, eps, kb)
-            j0, j1 = min(ja, lo0, lo1), max(jb, hi0, hi1)
-            if j0 < 0 or j1 > wcap - 1:
-                return ST_WINDOW_OVERFLOW
-            m0, m1 = sweep(z[b + NH:b + NH + wcap], z_new[b + NH:b + NH + wcap], j0, j1, ja, jb, kb, dx, s0, s1,
-                           a0, a1, h, cp[CP_TRAVEL], f1, g1, g2, g3, eps)
-            A, B = ce_force_coefficients(kf, sf, lce_opt, lce_init, m0, m1)
-            lce1 = solve_lce(lmtc[m], A, B, lse0, kse, lpe0, kpe, lce1, z[b + H_LSE])
-        s1 = sf * (lce1 - lce_init) / lce_opt
-        a1 = q1[m] * force_length(lce1 / lce_opt, mp[m, P.MP_WIDTH], ip[P.IP_FL], mp[m, P.MP_FL_FLOOR])
-        # rates at the end positions: the kinetic rates of the moments for the next step, and detachment
-        nmax = 0.0
-        sums = np.zeros(7)           # F0, F1, L0, L1, D, M0, M1
-        for j in range(j0, j1 + 1):
-            xi = (kb + j) * dx
-            n = z_new[b + NH + j]
-            f = rate_f(xi + s1, f1, eps)
-            g = rate_g(xi + s1, g1, g2, g3, eps)
-            sums[0] += f
-            sums[1] += xi * f
-            sums[2] += (f + g) * n
-            sums[3] += xi * (f + g) * n
-            sums[4] += g * n
-            sums[5] += n
-            sums[6] += xi * n
-            nmax = max(nmax, abs(n))
-        # leaving bins: outside the support and negligible, from both ends of the window
-        lo1, hi1 = support_indices(s1, dx, eps, kb)
-        thr = cp[CP_DROP] * nmax
-        drop_n, drop_xn, drop_max = z[b + H_DROP_N], z[b + H_DROP_XN], z[b + H_DROP_MAX]
-        while j0 < lo1 and abs(z_new[b + NH + j0]) < thr:
-            n = z_new[b + NH + j0]
-            xi = (kb + j0) * dx
-            drop_n += n
-            drop_xn += (xi + s1) * n
-            drop_max = max(drop_max, abs(n) / nmax if nmax > 0 else 0.0)
-            sums[5] -= n
-            sums[6] -= xi * n
-            j0 += 1
-        while j1 > hi1 and abs(z_new[b + NH + j1]) < thr:
-            n = z_new[b + NH + j1]
-            xi = (kb + j1) * dx
-            drop_n += n
-            drop_xn += (xi + s1) * n
-            drop_max = max(drop_max, abs(n) / nmax if nmax > 0 else 0.0)
-            sums[5] -= n
-            sums[6] -= xi * n
-            j1 -= 1
-        width = j1 - j0 + 1
-        margin = wcap // 8
-        if width > wcap - 2 * margin:
-            return ST_WINDOW_OVERFLOW
-        if j0 < margin or j1 > wcap - 1 - margin:          # re-centre the window in its buffer
-            start = (wcap - width) // 2
-            shift_j = start - j0
-            tmp = z_new[b + NH + j0:b + NH + j1 + 1].copy()
-            z_new[b + NH + start:b + NH + start + width] = tmp
-            kb -= shift_j
-            j0 += shift_j
-            j1 += shift_j
-        lse1 = lmtc[m] - lce1
-        z_new[b + H_KB], z_new[b + H_JA], z_new[b + H_JB] = kb, j0, j1
-        z_new[b + H_LCE], z_new[b + H_LSE] = lce1, lse1
-        z_new[b + H_M0], z_new[b + H_M1] = sums[5], sums[6]
-        z_new[b + H_F0], z_new[b + H_F1], z_new[b + H_L0], z_new[b + H_L1] = sums[0], sums[1], sums[2], sums[3]
-        z_new[b + H_A] = a1
-        z_new[b + H_D] = sums[4]
-        z_new[b + H_DETACH] = z[b + H_DETACH] + 0.5 * h * (z[b + H_D] + sums[4]) / cp[base + M_ISO]
-        z_new[b + H_DROP_N], z_new[b + H_DROP_XN], z_new[b + H_DROP_MAX] = drop_n, drop_xn, drop_max
-        z_new[b + H_WMAX] = max(z[b + H_WMAX], width)
-        z_new[b + H_AMAX] = max(z[b + H_AMAX], a1)
+    for m in range(NM):
+        status = muscle_advance(m, t0, t1, z, z_new, lmtc[m], q1[m], mp, cp, ip)
+        if status != ST_OK:
+            return status
     return ST_OK
 
 

@@ -6,6 +6,7 @@ plus CE_EXTRA slots a CE model may name (e.g. the Huxley detachment rate).
 """
 from numba import types
 
+NM = 6                                         # muscles of the jump layout (a layout parameter; the fibre task has 1)
 Y_PHI, Y_PHID, Y_GAMMA, Y_WORK, Y_CE = 0, 4, 8, 14, 20
 N_SHARED = 20
 
