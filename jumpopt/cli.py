@@ -252,20 +252,25 @@ def cmd_fibre(args) -> int:
                                                                      "--lengths")]
     fc = load_fibre_config(args.config, overrides)
     bp = load_params(args.params) if args.ce.startswith("biophysical") else None
-    report, traj, status = run_protocol(args.protocol, args.ce, fc, bp)
-    report["status"] = status
+    full, traj, status = run_protocol(args.protocol, args.ce, fc, bp)
+    keys = ("ce", "protocol", "isometric_force", "peak_force", "srs", "srs_repeat") if args.protocol == "stretch" \
+        else ("ce", "protocol", "x", "force")
+    report = dict(full) if args.details else {k: full[k] for k in keys}
+    if status != "ok":
+        report["status"] = status
     if args.out:
         from .io import write_parquet_atomic
         write_parquet_atomic(args.out, traj)
     if args.plot:
-        _plot_fibre(report, traj, args.plot)
+        _plot_fibre(full, traj, args.plot)
     if args.json:
         print(json.dumps(report))
     else:
         print(f"ce {args.ce}   protocol {args.protocol}   status {status}")
         if args.protocol == "stretch":
-            for key in ("isometric_force", "peak_force", "srs", "srs_repeat"):
-                print(f"{key:16s} {report[key]:.6f}")
+            for key, value in full.items():
+                if isinstance(value, float):
+                    print(f"{key:16s} {value:.6f}")
         else:
             for x, f in zip(report["x"], report["force"]):
                 print(f"{x:10.4f}  {f:.6f}")
@@ -339,6 +344,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, help="write the trajectory as parquet")
     p.add_argument("--plot", type=Path, help="draw the force (PNG)")
     p.add_argument("--json", action="store_true", help="print the result as one JSON object")
+    p.add_argument("--details", action="store_true", help="JSON: add the stretch onsets (stiffness, force, Q0)")
     p.set_defaults(func=cmd_fibre)
     return parser
 

@@ -77,7 +77,7 @@ def run_dm(bp, tb, lb, ca, drx0=1 / 11, method="Radau", rtol=1e-10, atol=1e-12, 
     for a, b, la, lz in zip(tb[:-1], tb[1:], lb[:-1], lb[1:]):
         v = (lz - la) / (b - a) * g
         te = None if t_eval is None else np.unique(t_eval[(t_eval >= a) & (t_eval <= b)])
-        sol = solve_ivp(lambda t, yy: dm_rhs(p, yy, v, ca), (a, b), y, method=method, rtol=rtol, atol=atol,
+        sol = solve_ivp(lambda t, yy, v=v: dm_rhs(p, yy, v, ca), (a, b), y, method=method, rtol=rtol, atol=atol,
                         t_eval=te, dense_output=False)
         assert sol.success, sol.message
         y = sol.y[:, -1].copy()
@@ -106,9 +106,10 @@ def dm_steady(bp, ca, lmtc_h=0.0):
     return fsolve(res, [0.97, 0.63, 0.015, 0.017, 0.92, -8.4], xtol=1e-14)
 
 
-def full_steady(bp, ca, lmtc_h=0.0, x=np.linspace(-6, 8, 140001)):
+def full_steady(bp, ca, lmtc_h=0.0, x=None):
     """The isometric steady state of the full model: n = a beta/g, a = DRX (Non - Q0) (continuum quadrature)."""
     p = params(bp)
+    x = np.linspace(-6, 8, 140001) if x is None else x
     beta = p["f"] / (np.sqrt(2 * np.pi) * p["w"]) * np.exp(-0.5 * (x / p["w"]) ** 2)
     gx = p["k11"] * np.exp(-p["k12"] * x) + p["k21"] * np.exp(p["k22"] * x)
     shape = beta / gx
@@ -215,7 +216,7 @@ def run_full(bp, tb, lb, ca, x0, drx0=1 / 11, rtol=1e-8, atol=1e-10, t_eval=None
         y = sol.y[:, -1].copy()
         for j, t in enumerate(sol.t):
             st = sol.y[:, j]
-            _, n, _, L, x, _, _ = parts(st)
+            _, n, _, _, x, _, _ = parts(st)
             fxb = ((x + p["ps"]) * n).sum() * dx
             ts.append(t)
             fs.append(force(p, fxb, la * g + v * (t - a)))

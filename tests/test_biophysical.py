@@ -101,7 +101,7 @@ def test_conserving_thick_filament_against_reference():
     ref = []
     for a, b_, la, lz in zip(tb[:-1], tb[1:], lb[:-1], lb[1:]):
         v = (lz - la) / (b_ - a) * p["gamma"]
-        sol = solve_ivp(lambda t, yy: R.dm_rhs(p, yy, v, CA45, conserving=True), (a, b_), y, method="Radau",
+        sol = solve_ivp(lambda t, yy, v=v: R.dm_rhs(p, yy, v, CA45, conserving=True), (a, b_), y, method="Radau",
                         rtol=1e-10, atol=1e-12)
         y = sol.y[:, -1]
         ref.append(R.force(p, y[2] + y[1], lz * p["gamma"]))

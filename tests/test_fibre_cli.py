@@ -25,8 +25,7 @@ def test_stretch_json_and_trajectory(capsys, tmp_path):
                              "--set", "protocol.tiso=2", "--set", "protocol.thold=1")
     assert code == 0, err
     data = json.loads(stdout)
-    for key in ("ce", "protocol", "isometric_force", "peak_force", "srs", "srs_repeat"):
-        assert key in data
+    assert set(data) == {"ce", "protocol", "isometric_force", "peak_force", "srs", "srs_repeat"}
     assert data["ce"] == "biophysical-dm" and data["protocol"] == "stretch"
     assert abs(data["isometric_force"] - 1.0004) < 2e-4 and data["peak_force"] > 1.5
     traj = pd.read_parquet(out)
@@ -66,6 +65,6 @@ def test_bad_input_is_one_line_exit_2(capsys, tmp_path, argv, needle):
     mal = tmp_path / "mal.toml"
     mal.write_text("[parameters\nf = 1")
     argv = [a.format(bad_name=bad, malformed=mal) for a in argv]
-    code, stdout, err = call(capsys, *argv)
+    code, _, err = call(capsys, *argv)
     assert code == 2
     assert needle in err and err.count("\n") == 1 and "Traceback" not in err

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from jumpopt.config import load_fibre_config
-from jumpopt.fibre import run_path, run_protocol
+from jumpopt.fibre import run_protocol
 
 SHORT = {"protocol.tiso": 0.3, "protocol.thold": 0.3}
 

@@ -232,7 +232,7 @@ def length_residual(L, lmtc, fa, q0, kse, kse0, kP, kT):
 def solve_length(lmtc, fa, q0, kse, kse0, kP, kT, guess):
     """Cross-bridge length L (h) with F_XB(L) = F_S(L_f - L) and k_T (lmtc - L_f) = F_XB + k_P L_f (Newton)."""
     L = guess
-    lo, hi = -1e300, 1e300
+    lo = -1e300
     if q0 > 0.0:
         lo = (-kse0 * (1.0 - 1e-15) - fa) / q0     # F_XB > -kse0 keeps the series inverse defined
     for _ in range(100):
