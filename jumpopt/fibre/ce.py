@@ -1,9 +1,9 @@
-"""Per-muscle CE functions for the fibre task (the per-muscle CE seam; docs/model.md §13.7).
+"""The fibre task's per-muscle CE signature, and the biophysical-dm CE in it (docs/model.md §13.7).
 
 One CE model = one function with the signature MUSCLE_RHS_SIG: MTC length `l` and velocity `v` (both in
 L0 and L0/s from the reference length) and the drive (act, Ca) in; the fibre force (F0) out, the state
 rates into dy and its diagnostics into `out` (the columns OUT_NAMES of its model). A task composes it with
-an integrator into one compiled kernel (jumpopt.fibre.kernels); the number of muscles is the caller's.
+an integrator into one compiled kernel (jumpopt.fibre.kernels). The jump CEs enter through jumpopt.fibre.jump_ce.
 """
 from numba import njit, types
 
@@ -19,6 +19,8 @@ MUSCLE_RHS_TYPE = types.FunctionType(MUSCLE_RHS_SIG)
 DM_NON, DM_Q0, DM_Q1, DM_Q2, DM_DRX, DM_L = range(6)
 CP_CONSERVING = B.N_BP
 DM_OUT = ("Non", "DRX", "Q0", "Q1", "Q2", "Ntot", "L", "fdot")
+
+
 @njit(MUSCLE_RHS_SIG, cache=True)
 def dm_rhs(t, y, l, v, drive, cp, dy, out):
     """biophysical-dm: Non, Q0..Q2, DRX, L rates under MTC length l (L0) and velocity v (L0/s); §13.5-13.6."""
