@@ -141,3 +141,31 @@ def test_full_agrees_with_radau_on_the_same_bins():
     ts, fs, _ = R.run_full(BP, tb, lb, CA45, x0, t_eval=tr.t.to_numpy())
     err = np.abs(np.interp(tr.t.to_numpy(), ts, fs) - tr.force.to_numpy()).max()
     assert err < 1e-3
+
+
+def test_full_model_converges_in_dt():
+    """The split step converges toward its small-step limit (1.25e-5 s): the error falls as dt is refined.
+
+    Not monotone between 2e-4 and 5e-5 s (the explosive thin-filament onset from rest; docs/model.md §13.10).
+    """
+    def force(dt):
+        fc = load_fibre_config(overrides={"protocol.tiso": 0.3, "protocol.thold": 0.1, "biophysical.dx": 0.04,
+                                          "biophysical.record_dt": dt})
+        tb, lb, _ = stretch_path(fc.protocol)
+        tq = np.linspace(0.0, tb[-1], 3001)
+        tr = run_path("biophysical", fc, BP, tb, lb, dt=dt, dt_hold=dt).trajectory
+        return np.interp(tq, tr.t.to_numpy(), tr.force.to_numpy())
+    ref = force(1.25e-5)
+    errs = [np.abs(force(dt) - ref).max() for dt in (8e-4, 4e-4, 2e-4, 2.5e-5)]
+    assert errs[0] > errs[1] > errs[2] > errs[3] and errs[0] / errs[2] > 10
+    assert errs[3] < 1e-4
+
+
+def test_hold_step_changes_nothing_at_steady_state():
+    """dt_hold (1e-3 s after 0.5 s of a hold) against dt throughout: srs and peak force agree to 1e-8."""
+    fc = load_fibre_config(overrides={"protocol.tiso": 1.5, "protocol.thold": 1.0})
+    a = run_protocol("stretch", "biophysical", fc, BP)[0]
+    fine = load_fibre_config(overrides={"protocol.tiso": 1.5, "protocol.thold": 1.0, "biophysical.dt_hold": 1e-4})
+    b = run_protocol("stretch", "biophysical", fine, BP)[0]
+    for key in ("srs", "srs_repeat", "peak_force", "isometric_force"):
+        assert abs(a[key] - b[key]) < 1e-8 * max(1.0, abs(b[key]))
