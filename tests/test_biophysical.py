@@ -169,3 +169,21 @@ def test_hold_step_changes_nothing_at_steady_state():
     b = run_protocol("stretch", "biophysical", fine, BP)[0]
     for key in ("srs", "srs_repeat", "peak_force", "isometric_force"):
         assert abs(a[key] - b[key]) < 1e-8 * max(1.0, abs(b[key]))
+
+
+def test_thin_step_rule_when_ntot_falls_below_q0():
+    """N_tot < Q0 (overlap falling under bound sites): bound sites stay on, N_on = Q0 (docs/model.md §13.3)."""
+    p = R.params(BP)
+    for non0 in (0.5, 0.62, 0.7):
+        assert B.thin_step(non0, 0.6, 0.4, CA45, p["kon"], p["koff"], p["kcoop"], 1e-3) == 0.6
+
+
+def test_thick_step_is_exact_for_frozen_force():
+    """The DRX update equals the ODE solution for constant F_XB, N_tot (both variants)."""
+    from scipy.integrate import solve_ivp
+    p = R.params(BP)
+    for conserving, q0, dq0 in ((False, 0.0, 0.0), (True, 0.4, 2.0)):
+        sol = solve_ivp(lambda t, d: [R.thick(p, d[0], 0.6, 0.97, q0, dq0, conserving)], (0, 0.01), [0.1],
+                        rtol=1e-12, atol=1e-14)
+        exact = B.thick_step(0.1, q0, dq0, 0.6, 0.97, p["J1"], p["J2"], p["JF"], conserving, 0.01)
+        assert abs(exact - sol.y[0, -1]) < 1e-10
