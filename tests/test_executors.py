@@ -2,6 +2,9 @@
 and a worker killed mid-generation (os._exit) whose tasks are retried without changing the run."""
 import logging
 import os
+import signal
+import threading
+import time
 
 import pytest
 
@@ -107,3 +110,52 @@ def test_unreachable_scheduler_is_a_one_line_error():
     with pytest.raises(ExecutorError, match=r"^run.scheduler: cannot connect to 'tcp://127.0.0.1:9' within 1 s") as e:
         DaskPool(Slow(1), scheduler="tcp://127.0.0.1:9", connect_timeout=1.0)
     assert "\n" not in str(e.value)
+
+
+def _interrupt_new_pids(log, stop) -> None:
+    """Send SIGINT to every pid that appears in log until stop is set (as Ctrl-C reaches a worker)."""
+    sent = set()
+    while not stop.is_set():
+        pids = {int(p) for p in log.read_text().split()} if log.exists() else set()
+        for pid in pids - sent:
+            time.sleep(0.2)                # well inside the worker's 2 s import
+            os.kill(pid, signal.SIGINT)
+            sent.add(pid)
+        time.sleep(0.02)
+
+
+def test_sigint_reaching_an_importing_process_worker_is_ignored(tmp_path, monkeypatch):
+    """SIGINT to a spawned worker while it still imports (before the initializer): it lives on, no traceback."""
+    import slow_import
+    log = tmp_path / "imports.log"
+    monkeypatch.setenv("JUMPOPT_TEST_IMPORT_LOG", str(log))
+    monkeypatch.setenv("JUMPOPT_TEST_PARENT", str(os.getpid()))
+    stop = threading.Event()
+    thread = threading.Thread(target=_interrupt_new_pids, args=(log, stop), daemon=True)
+    thread.start()
+    try:
+        with ProcessPool(slow_import.SigintProbe(), workers=2, chunksize=1, retries=0) as pool:
+            out = pool.map(range(8))
+    finally:
+        stop.set()
+        thread.join()
+    imported = [int(p) for p in log.read_text().split()]
+    assert [r[0] for r in out] == list(range(8)) and pool.restarts == 0
+    assert {r[1] for r in out} <= set(imported) and len(imported) == len(set(imported)) <= 2
+    assert all(blocked and ignored for _, _, blocked, ignored in out)
+
+
+def test_dask_local_cluster_workers_leave_sigint_to_the_parent():
+    """The LocalCluster's workers start with SIGINT blocked and survive a SIGINT."""
+    pytest.importorskip("distributed")
+    import slow_import
+    with DaskPool(slow_import.SigintProbe(), workers=2, chunksize=1) as pool:
+        first = pool.map(range(6))
+        assert all(blocked for _, _, blocked, _ in first)
+        pids = {r[1] for r in first}
+        assert os.getpid() not in pids
+        for pid in pids:
+            os.kill(pid, signal.SIGINT)
+        time.sleep(0.5)
+        again = pool.map(range(6))
+    assert [r[0] for r in again] == list(range(6)) and {r[1] for r in again} <= pids

@@ -5,13 +5,15 @@ the per-task overhead stays small against a millisecond simulation), the chunks 
 and the results come back in submission order whatever finished first. Three kinds:
 
 - `SerialPool`: runs in the calling process (`SerialExecutor`, a synchronous Executor).
-- `ProcessPool`: a `ProcessPoolExecutor` (spawned workers). The callable's optional ``warm()``
+- `ProcessPool`: a `ProcessPoolExecutor` (spawned workers, started with SIGINT blocked, so Ctrl-C
+  is the parent's alone from the first instruction of a worker on). The callable's optional ``warm()``
   runs once in the parent before the pool starts (so the Numba cache is compiled once, not raced
   by the workers) and then in each worker's initializer (which loads it). A worker that dies
   (`BrokenProcessPool`) costs only a new pool: the chunks not yet returned are resubmitted, up to
   ``retries`` times per batch.
 - `DaskPool`: ``distributed.Client(address, timeout=...).get_executor()``, or a `LocalCluster`
-  (processes, one thread each) when no address is given. Dask reschedules the tasks of a dead
+  (processes, one thread each) when no address is given; the cluster's threads, and so every worker
+  they spawn (restarts included), start with SIGINT blocked. Dask reschedules the tasks of a dead
   worker itself; chunks that fail anyway (`KilledWorker`, a lost connection) are resubmitted.
 
 The callable knows nothing of the executor; any picklable callable of one item works.
@@ -25,7 +27,6 @@ import math
 import multiprocessing
 import os
 import signal
-import threading
 from concurrent.futures.process import BrokenProcessPool
 
 from ..errors import JumpoptError
@@ -49,7 +50,7 @@ def _warm(fn) -> None:
 
 def _worker_init(fn) -> None:
     """Process-pool initializer: leave Ctrl-C to the parent, then warm fn."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)   # also drops a SIGINT pending since the spawn
     _warm(fn)
 
 
@@ -62,16 +63,18 @@ def cpu_count() -> int:
 
 
 @contextlib.contextmanager
-def _sigint_ignored():
-    """SIGINT ignored meanwhile (main thread only), so processes started now ignore it too."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+def _sigint_blocked():
+    """SIGINT blocked in this thread meanwhile: processes and threads started now inherit the block.
+
+    A Ctrl-C that arrives meanwhile is not lost: it stays pending and reaches the parent when the
+    block is lifted. A spawned worker keeps the inherited block through exec, so it never sees the
+    SIGINT sent to the process group, whatever it is doing (importing, compiling, simulating).
+    """
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
     try:
         yield
     finally:
-        signal.signal(signal.SIGINT, previous)
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
 
 
 class SerialExecutor(cf.Executor):
@@ -121,7 +124,7 @@ class Pool:
         todo = list(range(len(chunks)))
         losses = 0
         while todo:
-            futures = [(i, self.executor.submit(_apply, self.fn, chunks[i])) for i in todo]
+            futures = [(i, self._submit(chunks[i])) for i in todo]
             lost, error = [], None
             for i, future in futures:
                 try:
@@ -138,6 +141,10 @@ class Pool:
                 self.restart()
             todo = lost
         return [r for chunk in out for r in chunk]
+
+    def _submit(self, chunk) -> cf.Future:
+        """One task on the executor."""
+        return self.executor.submit(_apply, self.fn, chunk)
 
     def restart(self) -> None:
         """Replace lost workers (nothing to do for executors that heal themselves)."""
@@ -185,6 +192,11 @@ class ProcessPool(Pool):
         return cf.ProcessPoolExecutor(max_workers=self.workers, mp_context=self._context,
                                       initializer=_worker_init, initargs=(self.fn,))
 
+    def _submit(self, chunk) -> cf.Future:
+        """One task; SIGINT is blocked meanwhile, since submit may spawn a worker (and its manager thread)."""
+        with _sigint_blocked():
+            return super()._submit(chunk)
+
     def restart(self) -> None:
         """Drop the broken pool and start a new one."""
         self.executor.shutdown(wait=False, cancel_futures=True)
@@ -225,11 +237,11 @@ class DaskPool(Pool):
                                         f"{connect_timeout:g} s ({type(exc).__name__}: "
                                         f"{str(exc).splitlines()[0] if str(exc) else ''})") from None
             else:
-                with _sigint_ignored():   # the workers inherit it: Ctrl-C is the parent's to handle
+                with _sigint_blocked():   # the cluster's loop thread and all its workers inherit it
                     self.cluster = distributed.LocalCluster(n_workers=workers or cpu_count(), threads_per_worker=1,
                                                             processes=True, dashboard_address=None,
                                                             silence_logs=logging.ERROR)
-                client = distributed.Client(self.cluster)
+                    client = distributed.Client(self.cluster)
         self.client = client
         nthreads = sum(w.get("nthreads", 1) for w in client.scheduler_info()["workers"].values())
         client.run(_warm, fn)  # every worker loads the compiled kernels before the first batch
