@@ -10,6 +10,7 @@ import json
 import sys
 from pathlib import Path
 
+from ._optional import require
 from .errors import JumpoptError
 
 
@@ -44,11 +45,17 @@ def _print_summary(result, config) -> None:
     print(f"steps         {result.n_steps} accepted, {result.n_rejected} rejected, {result.n_rhs} rhs evaluations")
 
 
+def _load(path, sets, extra: dict | None = None):
+    """A config file with its --set overrides (then extra, e.g. from dedicated options) applied."""
+    from .config import load_config, with_overrides
+    config = load_config(path)
+    overrides = dict(_overrides(sets), **(extra or {}))
+    return with_overrides(config, overrides) if overrides else config
+
+
 def cmd_simulate(args) -> int:
     """jumpopt simulate: one jump, a summary or JSON, optionally a trajectory and a figure."""
-    from .config import load_config, with_overrides
     from .simulate import Simulator
-    config = load_config(args.config)
     overrides = {}
     if args.integrator:
         overrides["integrator.method"] = args.integrator
@@ -56,9 +63,10 @@ def cmd_simulate(args) -> int:
         overrides["integrator.dt"] = args.dt
     if args.switch_mode:
         overrides["integrator.switch_mode"] = args.switch_mode
-    if overrides:
-        config = with_overrides(config, overrides)
+    config = _load(args.config, args.set, overrides)
     T = _floats(args.switch_times, 6, "--switch-times") if args.switch_times else None
+    if args.plot:
+        require("matplotlib", "--plot")   # before a possibly long simulation
     sim = Simulator(config)
     result = sim.run(T, record=bool(args.out or args.plot))
     if args.out:
@@ -83,9 +91,10 @@ def cmd_simulate(args) -> int:
 def cmd_fit_fv(args) -> int:
     """jumpopt fit-fv: fit f1, g2, g3 of the Huxley CE to the Hill force-velocity curve."""
     import numpy as np
-    from .config import load_config
     from .crossbridge import fit_rates, plot_fv
-    load_config(args.config)  # validates the config; the Hill target uses its defaults (crossbridge.md A.11)
+    _load(args.config, args.set)  # validates the config; the Hill target uses its defaults (crossbridge.md A.11)
+    if args.plot:
+        require("matplotlib", "--plot")
     grid = np.linspace(args.v_min, args.v_max, args.n_points)
     fit = fit_rates(v_grid=grid, eps=args.eps)
     out = {"f1": fit.f1, "g2": fit.g2, "g3": fit.g3, "rms": fit.rms, "eps": fit.eps}
@@ -182,18 +191,18 @@ def cmd_optimize(args) -> int:
 def cmd_study(args) -> int:
     """jumpopt study convergence|accuracy: the cross-bridge solver studies (table + figure)."""
     import pandas as pd
-    from .config import load_config
     from . import studies
+    require("matplotlib", f"study {args.study}")   # its figure; checked before the study runs
     out_dir = Path(args.out)
     if args.study == "convergence":
-        config = load_config(args.config)
+        config = _load(args.config, args.set)
         table = studies.convergence_study(config, progress=not args.no_progress)
         paths = studies.save_study(table, out_dir, "convergence", studies.plot_convergence)
         cols = ["study", "dx", "dt", "bins_per_muscle", "height", "height_error", "takeoff_time", "takeoff_error",
                 "balance_max", "status", "seconds"]
     else:
-        reference = load_config(args.reference)
-        solvers = studies.load_solver_configs(args.solvers)
+        reference = _load(args.reference, args.set)
+        solvers = {c.model.muscle: c for c in (_load(path, args.set) for path in args.solvers)}
         patterns = {k: v for k, v in studies.PATTERNS.items() if not args.only or k in args.only}
         for i, text in enumerate(args.pattern or []):
             patterns[f"X{i + 1}"] = tuple(_floats(text, 6, "--pattern"))
@@ -204,6 +213,12 @@ def cmd_study(args) -> int:
         print(table[cols].to_string(index=False))
     print(f"table         {paths[0]}\nfigure        {paths[1]}")
     return 0
+
+
+def _add_set(parser, what: str = "the config") -> None:
+    """The --set KEY=VALUE option shared by every subcommand that reads a config."""
+    parser.add_argument("--set", action="append", metavar="KEY=VALUE",
+                        help=f"override a field of {what}, e.g. integrator.dt=2e-5 (repeatable)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -220,6 +235,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, help="write the trajectory as parquet")
     p.add_argument("--plot", type=Path, help="draw stick figures, GRF and muscle forces (PNG)")
     p.add_argument("--json", action="store_true", help="print the result's scalar fields as one JSON object")
+    _add_set(p)
     p.set_defaults(func=cmd_simulate)
 
     p = sub.add_parser("fit-fv", help="fit the Huxley rates f1, g2, g3 to the Hill F-v curve")
@@ -230,6 +246,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--v-min", type=float, default=-12.0, help="lowest velocity (lce_opt/s)")
     p.add_argument("--v-max", type=float, default=8.0, help="highest velocity (lce_opt/s)")
     p.add_argument("--n-points", type=int, default=41, help="number of velocities")
+    _add_set(p)
     p.set_defaults(func=cmd_fit_fv)
 
     p = sub.add_parser("optimize", help="find the switch times of the highest jump (GA); resumable")
@@ -251,6 +268,7 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("config", help="a config with muscle = 'huxley' (e.g. configs/huxley.toml)")
     q.add_argument("--out", default="runs/studies", help="folder for convergence.parquet and .png")
     q.add_argument("--no-progress", action="store_true")
+    _add_set(q)
     q.set_defaults(func=cmd_study)
     q = studies_sub.add_parser("accuracy", help="fast CE solvers against the reference on P1, P4, P7 (+ --pattern)")
     q.add_argument("--reference", default="configs/huxley.toml")
@@ -260,6 +278,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="use only these built-in patterns")
     q.add_argument("--out", default="runs/studies", help="folder for accuracy.parquet and .png")
     q.add_argument("--no-progress", action="store_true")
+    _add_set(q, "the reference and every solver config")
     q.set_defaults(func=cmd_study)
     return parser
 

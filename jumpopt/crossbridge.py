@@ -368,10 +368,8 @@ def plot_fv(fit: FitResult, path):
     Hill: solid line; Huxley: dashed line (fine grid) with the fit-grid points as markers.
     Uses matplotlib's Agg backend (imported here only). Returns ``path``.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from .analysis.figures import _pyplot
+    plt = _pyplot("fit-fv --plot")
 
     target = fit.target if fit.target is not None else hill_fv_target
     vf = np.linspace(float(fit.v.min()), float(fit.v.max()), 401)

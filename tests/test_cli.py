@@ -35,11 +35,24 @@ def test_simulate_json_prints_the_result(tmp_path):
 
 
 def test_switch_times_option_changes_the_jump():
-    """--switch-times is used (a later vasti switch gives another height) and --integrator heun works."""
+    """--switch-times is used: a later vasti switch gives another height."""
     a = json.loads(run("simulate", str(CONFIGS / "hill.toml"), "--json").stdout)
     b = json.loads(run("simulate", str(CONFIGS / "hill.toml"), "--json", "--switch-times",
                        "0.0556,0.05,0.05,0.0285,0.0,0.0184").stdout)
     assert b["switch_times"][2] == 0.05 and abs(a["height"] - b["height"]) > 1e-3
+
+
+def test_integrator_heun_option_gives_the_heun_height():
+    """--integrator heun --dt 2e-5: the library's Heun height, fixed steps of dt, within O(dt^2) of adaptive."""
+    from jumpopt import simulate
+    p = run("simulate", str(CONFIGS / "hill.toml"), "--json", "--integrator", "heun", "--dt", "2e-5")
+    assert p.returncode == 0, p.stderr
+    cli = json.loads(p.stdout)
+    heun = simulate(CONFIGS / "hill.toml", integrator="heun", dt=2e-5, record=False)
+    adaptive = simulate(CONFIGS / "hill.toml", record=False)
+    assert cli["height"] == pytest.approx(heun.height, abs=1e-12) and cli["n_steps"] == heun.n_steps
+    assert abs(cli["n_steps"] - cli["takeoff_time"] / 2e-5) <= 1 and cli["n_rejected"] == 0
+    assert 1e-8 < abs(cli["height"] - adaptive.height) < 1e-5
 
 
 @pytest.mark.parametrize("args,needle", [
@@ -76,3 +89,25 @@ def test_study_accuracy_cli(tmp_path):
     table = pd.read_parquet(tmp_path / "accuracy.parquet")
     assert list(table["solver"]) == ["huxley-fast"] and list(table["pattern"]) == ["P1"]
     assert abs(table["dheight"].iloc[0]) < 2e-3 and (tmp_path / "accuracy.png").stat().st_size > 10_000
+
+
+def test_simulate_set_overrides_a_field():
+    """`simulate --set` applies TOML values to dotted keys, like `optimize --set`."""
+    p = run("simulate", str(CONFIGS / "hill.toml"), "--json", "--set", "stimulation.switch_times=[0.0556,0.05,0.05,"
+            "0.0285,0.0,0.0184]", "--set", "integrator.record_dt=0")
+    assert p.returncode == 0, p.stderr
+    assert json.loads(p.stdout)["switch_times"][2] == 0.05
+
+
+@pytest.mark.parametrize("argv", [
+    ("simulate", str(CONFIGS / "hill.toml")),
+    ("fit-fv", str(CONFIGS / "hill.toml")),
+    ("optimize", str(CONFIGS / "quick.toml")),
+    ("study", "convergence", str(CONFIGS / "huxley.toml")),
+    ("study", "accuracy"),
+])
+def test_every_config_reading_subcommand_takes_set(argv):
+    """Every subcommand that reads a config applies --set: a wrong key is its one-line error, exit 2."""
+    p = run(*argv, "--set", "integrator.dt=-1")
+    assert p.returncode == 2 and "integrator.dt: expected a positive number" in p.stderr
+    assert "Traceback" not in p.stderr and len(p.stderr.strip().splitlines()) == 1

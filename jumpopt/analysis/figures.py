@@ -3,12 +3,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from .._optional import require
 from ..config import MUSCLES
 
 
-def _pyplot():
-    """matplotlib.pyplot on the non-interactive Agg backend."""
-    import matplotlib
+def _pyplot(what: str = "plotting"):
+    """matplotlib.pyplot on the non-interactive Agg backend (a one-line error naming the extra if absent)."""
+    matplotlib = require("matplotlib", what)
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     return plt

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .._optional import require
 from ..config import MUSCLES
 from . import figures
 
@@ -11,7 +12,7 @@ def _axes(ax, figsize=(6, 4)):
     """ax, or a new figure's axes."""
     if ax is not None:
         return ax
-    import matplotlib.pyplot as plt
+    plt = require("matplotlib.pyplot", "run figures")
     return plt.subplots(figsize=figsize)[1]
 
 

@@ -29,6 +29,7 @@ import os
 import signal
 from concurrent.futures.process import BrokenProcessPool
 
+from .._optional import require
 from ..errors import JumpoptError
 
 
@@ -220,10 +221,7 @@ class DaskPool(Pool):
 
     def __init__(self, fn, workers: int = 0, scheduler: str = "", connect_timeout: float = 10.0,
                  chunksize: int = 0, retries: int = 3, client=None):
-        try:
-            import distributed
-        except ImportError:
-            raise ExecutorError("run.executor: 'dask' needs the dask extra: pip install -e '.[dask]'") from None
+        distributed = require("distributed", "run.executor = 'dask'")
         self.LOST = _dask_lost()
         _warm(fn)
         self.cluster = None
