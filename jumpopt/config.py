@@ -60,6 +60,7 @@ class ModelConfig:
     heel_damping: float = 0.0         # N m s/rad, acts only while the heel spring is compressed
     gravity: float = 9.81             # m/s^2
     muscle_forces: bool = True        # False removes all muscle moments (passive-fall tests)
+    com_distance: tuple[float, ...] | None = None  # m, [d1..d4] COM from distal joint; None: the set's (§1)
 
     def validate(self, p: str) -> None:
         """Check choices and ranges."""
@@ -74,6 +75,9 @@ class ModelConfig:
             _positive(f"{p}.heel_stiffness", self.heel_stiffness, strict=False)
         _positive(f"{p}.heel_damping", self.heel_damping, strict=False)
         _positive(f"{p}.gravity", self.gravity)
+        _length(f"{p}.com_distance", self.com_distance, 4)
+        for i, d in enumerate(self.com_distance or ()):
+            _positive(f"{p}.com_distance[{i}]", d)
 
 
 @dataclass(frozen=True)

@@ -80,3 +80,20 @@ def test_parameter_set_from_file(tmp_path):
     h1 = config_hash(cfg)
     (tmp_path / "mine.toml").write_text(src.replace("fmax = [8000.0", "fmax = [8001.0"))
     assert config_hash(cfg) != h1
+
+
+def test_com_distance_overrides_the_parameter_sets_d(wong_config):
+    """model.com_distance replaces the set's d: wong2016 carries the C header's d4 = 0.292168 m (docs/model.md §1)."""
+    from jumpopt.model.params import SP_D
+    from jumpopt.simulate import Simulator
+    assert wong_config.model.com_distance == (0.12, 0.2523, 0.2524, 0.292168)
+    c_code = Simulator(wong_config)
+    set_b = Simulator(with_overrides(wong_config, {"model.com_distance": None}))
+    assert list(c_code.arrays.sp[SP_D:SP_D + 4]) == [0.12, 0.2523, 0.2524, 0.292168]
+    assert set_b.arrays.sp[SP_D + 3] == 0.2922
+    dh = c_code.run(record=False).height - set_b.run(record=False).height
+    assert -5e-5 < dh < -1e-5          # a 32 um shorter HAT COM distance lowers the peak by about 2e-5 m
+    with pytest.raises(ConfigError, match=r"^model.com_distance: expected 4 values, got 3$"):
+        with_overrides(wong_config, {"model.com_distance": [0.1, 0.2, 0.3]})
+    with pytest.raises(ConfigError, match=r"^model.com_distance\[3\]: expected a positive number"):
+        with_overrides(wong_config, {"model.com_distance": [0.1, 0.2, 0.3, -0.2]})

@@ -22,6 +22,7 @@ def set_b_equilibrium(wong_config):
     """configs/wong2016.toml turned into an equilibrium start at fi22."""
     over = {f"initial_state.{k}": None for k in EXPLICIT_KEYS}
     over["initial_state.mode"] = "equilibrium"
+    over["model.com_distance"] = None      # set B's own d (d4 = 0.2922 m), as in the model.md §7.3 tables
     return with_overrides(wong_config, over)
 
 

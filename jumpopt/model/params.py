@@ -58,7 +58,7 @@ def build_model_arrays(config: Config) -> ModelArrays:
 
     sp = np.zeros(NSP)
     sp[SP_L:SP_L + 4] = seg["length"]
-    sp[SP_D:SP_D + 4] = seg["com_from_distal"]
+    sp[SP_D:SP_D + 4] = seg["com_from_distal"] if mc.com_distance is None else mc.com_distance
     sp[SP_M:SP_M + 4] = seg["mass"]
     sp[SP_I:SP_I + 4] = seg["inertia"]
     sp[SP_G] = mc.gravity
