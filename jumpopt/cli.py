@@ -171,7 +171,7 @@ def cmd_optimize(args) -> int:
     if overrides:
         config = with_overrides(config, overrides)
     try:
-        summary = optimize(config, resume=args.resume)
+        summary = optimize(config, resume=args.resume, allow_code_change=args.allow_code_change)
     except KeyboardInterrupt as exc:
         path = exc.run_dir if isinstance(exc, RunInterrupted) else run_path(config)
         if RunDir(path).stored_hash() is None:
@@ -255,6 +255,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--executor", help="serial, process or dask (run.executor)")
     p.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler address (run.scheduler; implies dask)")
     p.add_argument("--resume", action="store_true", help="continue the run in the run directory")
+    p.add_argument("--allow-code-change", action="store_true",
+                   help="with --resume: continue a run made by other code (version, commit, dirty state); logged")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a config field, e.g. ga.seed=3")
     p.add_argument("--name", help="run directory name (run.name; default: the config's name)")
     p.add_argument("--runs-dir", help="folder of run directories (run.runs_dir; default: runs)")

@@ -43,7 +43,6 @@ def check(rows):
     from jumpopt.simulate import Status
     for height, status, *rest in rows:
         assert all(math.isfinite(v) for v in (height, *rest))
-        assert Status(status) in Status
         assert 0.0 < height < 3.0
     return {str(Status(s)): sum(1 for r in rows if r[1] == s) for s in {r[1] for r in rows}}
 
@@ -55,8 +54,11 @@ def test_random_and_corner_patterns_adaptive():
                          np.array(list(itertools.product((0.0, 0.5), repeat=6)))])
     counts = check(sweep(vectors, {}))
     print("status counts:", counts)
-    assert counts.get("ok", 0) > 100            # many do take off
-    assert sum(counts.values()) == len(vectors)
+    # measured: ok 2092, lcerel_out 7922, step_cap 50 of 10,064; a simulator that takes off too rarely or
+    # too often (a sign, a unit, a dropped force term) leaves the band, other statuses may be added
+    assert 0.19 < counts.get("ok", 0) / len(vectors) < 0.23
+    assert 0.74 < counts.get("lcerel_out", 0) / len(vectors) < 0.82     # the guard ends most random patterns
+    assert counts.get("step_cap", 0) / len(vectors) < 0.02
 
 
 @pytest.mark.slow
@@ -67,4 +69,4 @@ def test_random_and_corner_patterns_heun():
                          np.array(list(itertools.product((0.0, 0.5), repeat=6)))])
     counts = check(sweep(vectors, {"integrator.method": "heun"}))
     print("status counts:", counts)
-    assert sum(counts.values()) == len(vectors)
+    assert 0.19 < counts.get("ok", 0) / len(vectors) < 0.23      # the adaptive band: the same model

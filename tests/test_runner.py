@@ -52,7 +52,7 @@ def test_layout_and_columns(tiny_run):
     config, summary, path = tiny_run
     names = {p.name for p in path.iterdir()}
     assert names == {"config.toml", "config_hash", "evaluations", "generations.parquet", "checkpoint.json",
-                     "best.json", "best_trajectory.parquet"}
+                     "best.json", "best_trajectory.parquet", "provenance.json"}
     assert (path / "config_hash").read_text().strip() == config_hash(config) == summary["config_hash"]
     assert config_hash(loads_resolved((path / "config.toml").read_text(), base_dir=config.base_dir)) == config_hash(config)
     files = sorted((path / "evaluations").iterdir())

@@ -18,6 +18,7 @@ class Run:
     generations : one row per generation (`GENERATION_COLUMNS` + `GENERATION_TIMING_COLUMNS`).
     best : best.json; checkpoint : checkpoint.json (None before the first generation);
     config : the resolved config as a dict; trajectory : the best jump (None until the run ends).
+    provenance : provenance.json, the code that made the run (None for runs made before it was recorded).
     Only committed generations (those the checkpoint covers) are read.
     """
 
@@ -28,6 +29,7 @@ class Run:
     checkpoint: dict | None
     config: dict
     trajectory: pd.DataFrame | None = field(default=None, repr=False)
+    provenance: dict | None = None
 
     def __iter__(self):
         yield self.evaluations
@@ -47,6 +49,7 @@ class Run:
 def load_run(path) -> Run:
     """Read the run directory at path (see `jumpopt.runner.rundir` for the layout)."""
     from ..io import read_parquet
+    from ..runner import provenance
     from ..runner.rundir import RunDir
     rd = RunDir(path)
     if not rd.hash_file.is_file():
@@ -56,4 +59,4 @@ def load_run(path) -> Run:
     trajectory = read_parquet(rd.trajectory_file) if rd.trajectory_file.is_file() else None
     return Run(path=rd.path, evaluations=rd.read_evaluations(n), generations=rd.read_generations(n),
                best=rd.read_best(), checkpoint=checkpoint, config=tomllib.loads(rd.config_file.read_text()),
-               trajectory=trajectory)
+               trajectory=trajectory, provenance=provenance.read(rd.path))

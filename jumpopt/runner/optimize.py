@@ -22,6 +22,7 @@ from ..config import MUSCLES, Config, config_hash, load_config
 from ..errors import RunDirError
 from ..ga import ControllerState, GeneticAlgorithm, genome_keys, run as run_ga
 from .evaluator import RESULT_FIELDS, Evaluator
+from . import provenance
 from .executors import Pool, pool_from_config
 from .rundir import (CHECKPOINT_VERSION, EVALUATION_COLUMNS, GENERATION_COLUMNS, GENERATION_TIMING_COLUMNS,
                      SWITCH_COLUMNS, TIMING_COLUMNS, BackgroundWriter, RunDir)
@@ -196,7 +197,7 @@ def _open_pool(executor, evaluator, config: Config) -> tuple[Pool, bool]:
 
 
 def optimize(config, *, executor=None, resume: bool = False, evaluator=None, progress: bool | None = None,
-             run_dir=None) -> dict:
+             run_dir=None, allow_code_change: bool = False) -> dict:
     """Run (or, with resume, continue) the GA of config in its run directory; return the summary.
 
     config : a Config or a TOML path. executor : None (the config's run.executor), "serial",
@@ -204,19 +205,23 @@ def optimize(config, *, executor=None, resume: bool = False, evaluator=None, pro
     evaluator : picklable callable switch times -> dict (default `Evaluator(config)`).
     progress : tqdm bar on stderr (default run.progress). run_dir : overrides run.runs_dir/run.name.
     Ctrl-C raises `RunInterrupted` (a KeyboardInterrupt) with the run left resumable.
+    A resume of a run made by other code (`provenance`) raises `RunDirError` unless allow_code_change.
     """
     if not isinstance(config, Config):
         config = load_config(config)
     t_start = time.perf_counter()
     rd = RunDir.open(config, resume=resume, path=run_dir)      # checks only; nothing written yet
     ga, state, diag, gens = _restore(rd, config, make_ga(config)) if resume else (make_ga(config), None, {}, [])
+    code_now = provenance.current()
+    if resume:
+        provenance.check_resume(rd.path, state.generations if state is not None else 0, allow_code_change, code_now)
     resumed_from = state.generations if state is not None else (0 if resume else None)
     evaluator = evaluator if evaluator is not None else Evaluator(config)
     pool, owned = _open_pool(executor, evaluator, config)     # may fail: then nothing was written
     writer = None
     try:
         if rd.stored_hash() is None:
-            rd.create(config)
+            rd.create(config, code_now)
         else:
             rd.remove_temporary()   # litter of writes cut short by a kill (never a committed file)
         writer = BackgroundWriter()

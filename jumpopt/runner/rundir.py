@@ -9,6 +9,7 @@ Layout of ``<runs_dir>/<name>/``::
     checkpoint.json             GA state + bit-generator state + controller state, after every generation
     best.json                   the best individual so far (at the end: with the stop reason)
     best_trajectory.parquet     at the end: the best jump's recorded trajectory
+    provenance.json             the code that made the run (`jumpopt.runner.provenance`)
 
 Every file is written to a temporary file beside it and renamed (`jumpopt.io`), so a kill at any
 moment leaves each file either as it was or complete. Per generation the order is: the evaluations
@@ -126,10 +127,16 @@ class RunDir:
                               f"or choose another --name")
         return rd
 
-    def create(self, config: Config) -> None:
-        """Write config.toml and config_hash (new runs; config_hash last, so it marks a complete start)."""
+    @property
+    def provenance_file(self) -> Path:
+        return self.path / "provenance.json"
+
+    def create(self, config: Config, provenance: dict | None = None) -> None:
+        """Write config.toml, provenance.json and config_hash (config_hash last: it marks a complete start)."""
         self.evaluations_dir.mkdir(parents=True, exist_ok=True)
         write_text_atomic(self.config_file, resolved_toml(config))
+        if provenance is not None:
+            write_json_atomic(self.provenance_file, provenance)
         write_text_atomic(self.hash_file, config_hash(config) + "\n")
 
     def temporary_files(self) -> list[Path]:
