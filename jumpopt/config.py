@@ -17,31 +17,18 @@ import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from ._checks import _choice, _integer, _length, _positive, _probability
 from .errors import ConfigError
+from .model.ce_options import CE_OPTIONS, HuxleyConfig
+from .model.muscles import MUSCLES
+from .model.parameter_sets import DATA_DIR, PARAMETER_SETS, load_parameter_set, parameter_set_path
 
-MUSCLES = ("sol", "gas", "vas", "rec", "glu", "ham")
+__all__ = ["Config", "load_config", "from_dict", "with_overrides", "parse_value", "to_dict", "resolved_toml",
+           "config_hash", "science_dict", "loads_resolved", "MUSCLES", "P1", "DATA_DIR", "PARAMETER_SETS",
+           "load_parameter_set", "parameter_set_path", "HuxleyConfig"]
+
 # The Hill config's default pattern P1 (model.md §10, Nelder-Mead optimum of the Hatze variant), s.
 P1 = (0.0556, 0.0500, 0.0, 0.0285, 0.0, 0.0184)
-DATA_DIR = Path(__file__).parent / "data"
-PARAMETER_SETS = {"A": DATA_DIR / "set_a.toml", "B": DATA_DIR / "set_b.toml"}
-
-
-def _choice(path: str, value: str, allowed) -> None:
-    """Raise unless value is one of allowed."""
-    if value not in allowed:
-        raise ConfigError(f"{path}: expected one of {', '.join(map(repr, allowed))}, got {value!r}")
-
-
-def _positive(path: str, value: float, strict: bool = True) -> None:
-    """Raise unless value > 0 (or >= 0 when not strict)."""
-    if not math.isfinite(value) or value < 0 or (strict and value == 0):
-        raise ConfigError(f"{path}: expected a {'positive' if strict else 'non-negative'} number, got {value!r}")
-
-
-def _length(path: str, value, n: int) -> None:
-    """Raise unless value is None or has n entries."""
-    if value is not None and len(value) != n:
-        raise ConfigError(f"{path}: expected {n} values, got {len(value)}")
 
 
 @dataclass(frozen=True)
@@ -49,7 +36,7 @@ class ModelConfig:
     """Which model: parameter set, CE model and the variants of each element."""
 
     parameter_set: str = "A"          # "A", "B" or a path to a parameter TOML (relative to the config)
-    muscle: str = "hill"              # CE model: a key of jumpopt.simulate.registry.CE_MODELS
+    muscle: str = "hill"              # CE model: a key of jumpopt.model.ce_options.CE_OPTIONS
     activation: str = "lemaire"       # "lemaire" (Lemaire 2016 / Curtin) or "hatze" (Hatze, 1993 lineage)
     force_length: str = "quartic"     # "quartic" (Lemaire 2016) or "parabolic" (van Soest & Bobbert 1993)
     force_velocity: str = "2019"      # "2019" (van Soest et al. 2019) or "1993" (with vfact)
@@ -67,8 +54,7 @@ class ModelConfig:
         _choice(f"{p}.activation", self.activation, ("lemaire", "hatze"))
         _choice(f"{p}.force_length", self.force_length, ("quartic", "parabolic"))
         _choice(f"{p}.force_velocity", self.force_velocity, ("2019", "1993"))
-        from .simulate.registry import CE_MODELS  # late import: the registry imports kernels
-        _choice(f"{p}.muscle", self.muscle, tuple(CE_MODELS))
+        _choice(f"{p}.muscle", self.muscle, tuple(CE_OPTIONS))
         if self.fl_floor is not None:
             _positive(f"{p}.fl_floor", self.fl_floor)
         if self.heel_stiffness is not None:
@@ -176,63 +162,6 @@ class IntegratorConfig:
             raise ConfigError(f"{p}.lcerel_min/lcerel_max: expected 0 < lcerel_min < 1 < lcerel_max")
         if self.dt > 1e-2:
             raise ConfigError(f"{p}.dt: expected at most 0.01 s, got {self.dt!r}")
-
-
-@dataclass(frozen=True)
-class HuxleyConfig:
-    """Two-state Huxley cross-bridge CE (crossbridge.md Part A): rates, scaling and the bin grid."""
-
-    f1: float = 943.0                 # 1/s, attachment rate on [0, 1] h
-    g1: float = 0.0                   # 1/s, detachment rate on [0, 1] h
-    g2: float = 3023.0                # 1/s, detachment for x < 0: g2 (1 + x^2)
-    g3: float = 1382.0                # 1/s, detachment for x > 1: g3 (1 + (x - 1)^2)
-    eps: float = 0.05                 # h, half-width of the C1 smoothing at x = 0 and x = 1
-    sf: float = 130.0                 # h per lce_opt: s/(2h), s = 2.6 um, h = 10 nm
-    dx: float = 0.01                  # h, bin width
-    prune: float = 1e-20              # bins outside the support with n below prune * max n are set to 0
-    snapshot_muscle: str = "vas"      # muscle whose n(x) is stored beside the trajectory
-    snapshot_every: int = 0           # steps between n(x) snapshots (0: none)
-    # huxley-fast (crossbridge.md Part D): moving window, exact exponential bin update, algebraic lce
-    fast_dx: float = 0.025            # h, bin width of the moving window
-    fast_max_step: float = 6e-4       # s, largest integrator step (bins travel |u| h per step)
-    fast_window: int = 4000           # bins, capacity of the window (more: status window_overflow)
-    fast_drop: float = 1e-9           # bins outside the support below fast_drop * max n leave the window
-    fast_corrector: int = 0           # extra passes of the bin update with the corrected end length
-    fast_max_travel: float = 0.3      # h, bins travel at most this far per sub-step of the exact update
-    # huxley-dm (Zahalak 1981 distribution moments, docs/huxley_dm.md)
-    dm_quadrature: int = 6            # Gauss-Legendre nodes per smoothing interval of the rates
-    dm_balance_rate: float = 1000.0   # 1/s, drift correction of F_SE = F_CE + F_PE in the velocity constraint (0: none)
-
-    def validate(self, p: str) -> None:
-        """Check ranges."""
-        for name in ("f1", "g2", "g3", "sf", "dx", "fast_dx", "fast_max_step", "fast_drop", "fast_max_travel"):
-            _positive(f"{p}.{name}", getattr(self, name))
-        if self.fast_window < 16:
-            raise ConfigError(f"{p}.fast_window: expected an integer >= 16, got {self.fast_window!r}")
-        if self.fast_corrector < 0:
-            raise ConfigError(f"{p}.fast_corrector: expected a non-negative integer, got {self.fast_corrector!r}")
-        for name in ("g1", "eps", "prune"):
-            _positive(f"{p}.{name}", getattr(self, name), strict=False)
-        if self.eps >= 0.5:
-            raise ConfigError(f"{p}.eps: expected a number below 0.5 h, got {self.eps!r}")
-        _choice(f"{p}.snapshot_muscle", self.snapshot_muscle, MUSCLES)
-        if self.snapshot_every < 0:
-            raise ConfigError(f"{p}.snapshot_every: expected a non-negative integer, got {self.snapshot_every!r}")
-        _integer(f"{p}.dm_quadrature", self.dm_quadrature, 2, 64)
-        _positive(f"{p}.dm_balance_rate", self.dm_balance_rate, strict=False)
-
-
-def _integer(path: str, value: int, minimum: int, maximum: int | None = None) -> None:
-    """Raise unless minimum <= value (<= maximum)."""
-    if value < minimum or (maximum is not None and value > maximum):
-        want = f"an integer in {minimum}..{maximum}" if maximum is not None else f"an integer >= {minimum}"
-        raise ConfigError(f"{path}: expected {want}, got {value!r}")
-
-
-def _probability(path: str, value: float) -> None:
-    """Raise unless 0 <= value <= 1."""
-    if not 0.0 <= value <= 1.0:
-        raise ConfigError(f"{path}: expected a probability in [0, 1], got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -490,27 +419,7 @@ def with_overrides(config: Config, overrides: dict) -> Config:
 
 
 # ---------------------------------------------------------------------------------------------
-# parameter sets, resolved copy, hash
-
-
-def parameter_set_path(config: Config) -> Path:
-    """The TOML file of the config's parameter set."""
-    name = config.model.parameter_set
-    if name in PARAMETER_SETS:
-        return PARAMETER_SETS[name]
-    path = Path(config.base_dir) / name
-    if not path.is_file():
-        raise ConfigError(f"model.parameter_set: expected 'A', 'B' or an existing file, got {name!r}")
-    return path
-
-
-def load_parameter_set(config: Config) -> dict:
-    """The raw parameter-set tables."""
-    path = parameter_set_path(config)
-    try:
-        return tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: not valid TOML ({exc})") from None
+# resolved copy, hash (parameter sets: jumpopt.model.parameter_sets)
 
 
 def _toml_value(value) -> str:

@@ -50,3 +50,28 @@ def test_public_names_work_from_the_top_level():
     """jumpopt.simulate(path, T) runs and returns an ok Status from the same enum jumpopt.Status."""
     res = jumpopt.simulate(CONFIGS / "hill.toml", record=False)
     assert res.status is jumpopt.Status.OK and 1.50 < res.height < 1.51
+
+
+def test_validating_a_config_compiles_nothing():
+    """In a fresh interpreter, after jumpopt.load_config of every shipped config, numba is not imported."""
+    configs = sorted(str(p) for p in CONFIGS.rglob("*.toml"))
+    out = fresh(f"import sys, jumpopt\nfor p in {configs!r}: jumpopt.load_config(p)\n"
+                "print('numba' in sys.modules, 'jumpopt.simulate' in sys.modules)")
+    assert out == "False False"
+
+
+def test_imports_go_one_way_model_never_imports_config():
+    """jumpopt.model (physics, muscle names, parameter sets, CE options) imports no jumpopt.config."""
+    out = fresh("import sys, jumpopt.model.params, jumpopt.model.ce_options, jumpopt.model.parameter_sets, "
+                "jumpopt.model.huxley, jumpopt.model.moments; print('jumpopt.config' in sys.modules)")
+    assert out == "False"
+
+
+def test_every_registered_ce_model_has_its_options_entry():
+    """The numba-free CE_OPTIONS (read by validation) names exactly the registry's CE models and real sections."""
+    from jumpopt.config import Config
+    from jumpopt.model.ce_options import CE_OPTIONS
+    from jumpopt.simulate.registry import CE_MODELS
+    assert set(CE_OPTIONS) == set(CE_MODELS)
+    sections = {f for f in Config.__dataclass_fields__}
+    assert all(s is None or s in sections for s in CE_OPTIONS.values())

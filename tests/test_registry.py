@@ -1,8 +1,10 @@
-"""The CE seam: a new CE is one module and one registry line; between-step states survive rejected steps."""
+"""The CE seam: a new CE is one module, one registry line and its options entry; between-step states survive
+rejected steps."""
 import numpy as np
 import pytest
 
 from jumpopt.config import with_overrides
+from jumpopt.model import ce_options
 from jumpopt.simulate import Simulator, registry
 
 import ce_examples
@@ -10,9 +12,10 @@ import ce_examples
 
 @pytest.fixture
 def registered(monkeypatch):
-    """Register the two example CE models (one line each), undone after the test."""
-    monkeypatch.setitem(registry.CE_MODELS, "rigid", ce_examples.rigid)
-    monkeypatch.setitem(registry.CE_MODELS, "hill-filtered", ce_examples.filtered)
+    """Register the two example CE models (a registry line and an options entry each), undone after the test."""
+    for name, factory in (("rigid", ce_examples.rigid), ("hill-filtered", ce_examples.filtered)):
+        monkeypatch.setitem(registry.CE_MODELS, name, factory)
+        monkeypatch.setitem(ce_options.CE_OPTIONS, name, None)     # no options section
 
 
 def test_rigid_ce_through_the_seam(registered, hill_config):

@@ -8,14 +8,18 @@ CE models add their own `cp` (float64) array. All values are SI (m, kg, s, N, ra
 """
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
-from ..config import MUSCLES, Config, load_parameter_set
 from . import hill
+from .muscles import MUSCLES
+from .parameter_sets import load_parameter_set
 from .skeleton import chain_coefficients, inertia_coefficients
 from .tendon import pee_coefficient, see_coefficient
+
+if TYPE_CHECKING:
+    from ..config import Config
 
 # skeleton / global vector sp
 SP_L, SP_D, SP_M, SP_I = 0, 4, 8, 12          # 4 values each: length, COM from distal, mass, inertia

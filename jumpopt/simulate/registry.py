@@ -3,7 +3,9 @@
 A CE model is one module with `rhs` and `advance` (compiled with layout.RHS_SIG / ADVANCE_SIG),
 and a `setup(config, arrays, init) -> CESetup` that builds its parameter array `cp`, its initial
 ODE states (appended to y after layout.N_SHARED) and its between-step state z. Adding a CE model
-is that module plus one line in CE_MODELS. Skeleton, activation, SEE/PEE, stimulation and heel
+is that module plus one line in CE_MODELS (and, for its options, a line in the numba-free
+`jumpopt.model.ce_options.CE_OPTIONS`, which config validation reads, so that validating a
+config compiles no kernel; a test checks the two name lists agree). Skeleton, activation, SEE/PEE, stimulation and heel
 functions are shared (simulate.body); the integrators never branch on the CE model.
 """
 from __future__ import annotations

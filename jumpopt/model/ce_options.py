@@ -1,0 +1,66 @@
+"""The CE models by name and their config options (numba-free: validating a config compiles no kernel).
+
+`CE_OPTIONS` maps each CE model (`model.muscle`, the keys of `jumpopt.simulate.registry.CE_MODELS`)
+to the config section that holds its options, or None. A section is a frozen dataclass whose
+`validate` checks its own fields; the huxley family (huxley, huxley-fast, huxley-dm) shares
+`[huxley]` (docs/model.md §11).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from .._checks import _choice, _integer, _positive
+from ..errors import ConfigError
+from .muscles import MUSCLES
+
+# CE model -> the config section of its options (None: it has none)
+CE_OPTIONS: dict[str, str | None] = {
+    "hill": None,
+    "huxley": "huxley",
+    "huxley-dm": "huxley",
+    "huxley-fast": "huxley",
+}
+
+
+@dataclass(frozen=True)
+class HuxleyConfig:
+    """Two-state Huxley cross-bridge CE (docs/model.md §11.1; Huxley 1957): rates, scaling and the bin grid."""
+
+    f1: float = 943.0                 # 1/s, attachment rate on [0, 1] h
+    g1: float = 0.0                   # 1/s, detachment rate on [0, 1] h
+    g2: float = 3023.0                # 1/s, detachment for x < 0: g2 (1 + x^2)
+    g3: float = 1382.0                # 1/s, detachment for x > 1: g3 (1 + (x - 1)^2)
+    eps: float = 0.05                 # h, half-width of the C1 smoothing at x = 0 and x = 1
+    sf: float = 130.0                 # h per lce_opt: s/(2h), s = 2.6 um, h = 10 nm
+    dx: float = 0.01                  # h, bin width
+    prune: float = 1e-20              # bins outside the support with n below prune * max n are set to 0
+    snapshot_muscle: str = "vas"      # muscle whose n(x) is stored beside the trajectory
+    snapshot_every: int = 0           # steps between n(x) snapshots (0: none)
+    # huxley-fast (docs/model.md §11.2): moving window, exact exponential bin update, algebraic lce
+    fast_dx: float = 0.025            # h, bin width of the moving window
+    fast_max_step: float = 6e-4       # s, largest integrator step (bins travel |u| h per step)
+    fast_window: int = 4000           # bins, capacity of the window (more: status window_overflow)
+    fast_drop: float = 1e-9           # bins outside the support below fast_drop * max n leave the window
+    fast_corrector: int = 0           # extra passes of the bin update with the corrected end length
+    fast_max_travel: float = 0.3      # h, bins travel at most this far per sub-step of the exact update
+    # huxley-dm (Zahalak 1981 distribution moments, docs/model.md §11.3)
+    dm_quadrature: int = 6            # Gauss-Legendre nodes per smoothing interval of the rates
+    dm_balance_rate: float = 1000.0   # 1/s, drift correction of F_SE = F_CE + F_PE in the velocity constraint (0: none)
+
+    def validate(self, p: str) -> None:
+        """Check ranges."""
+        for name in ("f1", "g2", "g3", "sf", "dx", "fast_dx", "fast_max_step", "fast_drop", "fast_max_travel"):
+            _positive(f"{p}.{name}", getattr(self, name))
+        if self.fast_window < 16:
+            raise ConfigError(f"{p}.fast_window: expected an integer >= 16, got {self.fast_window!r}")
+        if self.fast_corrector < 0:
+            raise ConfigError(f"{p}.fast_corrector: expected a non-negative integer, got {self.fast_corrector!r}")
+        for name in ("g1", "eps", "prune"):
+            _positive(f"{p}.{name}", getattr(self, name), strict=False)
+        if self.eps >= 0.5:
+            raise ConfigError(f"{p}.eps: expected a number below 0.5 h, got {self.eps!r}")
+        _choice(f"{p}.snapshot_muscle", self.snapshot_muscle, MUSCLES)
+        if self.snapshot_every < 0:
+            raise ConfigError(f"{p}.snapshot_every: expected a non-negative integer, got {self.snapshot_every!r}")
+        _integer(f"{p}.dm_quadrature", self.dm_quadrature, 2, 64)
+        _positive(f"{p}.dm_balance_rate", self.dm_balance_rate, strict=False)
