@@ -92,7 +92,7 @@ def cmd_fit_fv(args) -> int:
     """jumpopt fit-fv: fit f1, g2, g3 of the Huxley CE to the Hill force-velocity curve."""
     import numpy as np
     from .crossbridge import fit_rates, plot_fv
-    _load(args.config, args.set)  # validates the config; the Hill target uses its defaults (crossbridge.md A.11)
+    _load(args.config, args.set)  # validates the config; the Hill target uses its defaults (docs/model.md §11.4 (A.11))
     if args.plot:
         require("matplotlib", "--plot")
     grid = np.linspace(args.v_min, args.v_max, args.n_points)

@@ -27,7 +27,7 @@ __all__ = ["Config", "load_config", "from_dict", "with_overrides", "parse_value"
            "config_hash", "science_dict", "loads_resolved", "MUSCLES", "P1", "DATA_DIR", "PARAMETER_SETS",
            "load_parameter_set", "parameter_set_path", "HuxleyConfig"]
 
-# The Hill config's default pattern P1 (model.md §10, Nelder-Mead optimum of the Hatze variant), s.
+# The Hill config's default pattern P1 (docs/model.md §6, Nelder-Mead optimum of the Hatze variant), s.
 P1 = (0.0556, 0.0500, 0.0, 0.0285, 0.0, 0.0184)
 
 
@@ -47,7 +47,7 @@ class ModelConfig:
     heel_damping: float = 0.0         # N m s/rad, acts only while the heel spring is compressed
     gravity: float = 9.81             # m/s^2
     muscle_forces: bool = True        # False removes all muscle moments (passive-fall tests)
-    com_distance: tuple[float, ...] | None = None  # m, [d1..d4] COM from distal joint; None: the set's (§1)
+    com_distance: tuple[float, ...] | None = None  # m, [d1..d4] COM from distal joint; None: the set's (docs/model.md §1)
 
     def validate(self, p: str) -> None:
         """Check choices and ranges."""
@@ -68,7 +68,7 @@ class ModelConfig:
 
 @dataclass(frozen=True)
 class ActivationConfig:
-    """Activation constants. Lemaire form (model.md §5.2) and Hatze overrides (§5.1)."""
+    """Activation constants: the Lemaire form and Hatze overrides (docs/model.md §5)."""
 
     tau_act: float = 0.080            # s, Lemaire activation time constant
     tau_deact: float = 0.100          # s, Lemaire deactivation time constant
@@ -91,11 +91,11 @@ class ActivationConfig:
 
 @dataclass(frozen=True)
 class InitialStateConfig:
-    """The start: static equilibrium (model.md §7.2) or an explicit state used exactly as given."""
+    """The start: static equilibrium (docs/model.md §7) or an explicit state used exactly as given."""
 
     mode: str = "equilibrium"         # "equilibrium" or "explicit"
     biarticular_force: float = 100.0  # N, SEE force of gas, rec, ham in the 2019 load-sharing rule
-    com_over_toe: bool = False        # solve phi_1 so the COM is over the toe (§7.1 option)
+    com_over_toe: bool = False        # solve phi_1 so the COM is over the toe (docs/model.md §7 option)
     phi: tuple[float, ...] | None = None     # rad; equilibrium: None = the set's squat posture
     phid: tuple[float, ...] | None = None    # rad/s (explicit only; default 0)
     lcerel: tuple[float, ...] | None = None  # explicit only
@@ -120,7 +120,7 @@ class InitialStateConfig:
 
 @dataclass(frozen=True)
 class StimulationConfig:
-    """Bang-bang stimulation (model.md §6): muscle m switches from stim0 to 1 at switch_times[m]."""
+    """Bang-bang stimulation (docs/model.md §6): muscle m switches from stim0 to 1 at switch_times[m]."""
 
     switch_times: tuple[float, ...] = P1   # s, order sol gas vas rec glu ham
 
@@ -133,7 +133,7 @@ class StimulationConfig:
 
 @dataclass(frozen=True)
 class IntegratorConfig:
-    """Integrator and stop rules (model.md §8)."""
+    """Integrator and stop rules (docs/model.md §8)."""
 
     method: str = "adaptive"          # "adaptive" (Dormand-Prince 5(4)) or "heun"
     dt: float = 1e-5                  # s, Heun step
@@ -166,7 +166,7 @@ class IntegratorConfig:
 
 @dataclass(frozen=True)
 class GAConfig:
-    """The genetic algorithm over the six switch times (model.md §9; defaults from tests/test_ga.py).
+    """The genetic algorithm over the six switch times (docs/model.md §12; defaults from tests/test_ga.py).
 
     Budgets: 0 means no limit; at least one of max_generations, max_evaluations, stall_generations
     must be set. Simulations served from the memo (cache hits) do not count toward max_evaluations.
@@ -175,7 +175,7 @@ class GAConfig:
     seed: int = 0                     # SeedSequence seed of the run's only random stream
     bits: int = 16                    # bits per gene (1..32)
     population: int = 100             # individuals per generation (>= 2)
-    coding: str = "gray"              # "gray" (default, see jumpopt/ga/algorithm.py) or "binary" (§9)
+    coding: str = "gray"              # "gray" (default, see jumpopt/ga/algorithm.py) or "binary" (docs/model.md §12)
     n_elite: int = 5                  # genomes copied unchanged into the next generation (< population)
     tournament_size: int = 2          # entrants per tournament, drawn with replacement
     crossover: str = "uniform"        # "uniform" (p = 0.5 per bit), "one_point" or "two_point"

@@ -2,8 +2,8 @@
 
 Everything here is for the two-state Huxley-type model of Lemaire et al. (2016, J Exp Biol
 219:977) with the 2019 rate set of van Soest, Casius & Lemaire (2019, J Biomech, Appendix A);
-project reference ``shared/reference/crossbridge.md`` A.1, A.3, A.5, A.10, A.11 and ``model.md``
-section 4.5 (the Hill target). Description of the method and measured numbers: ``docs/huxley_fv.md``.
+docs/model.md §11.4, §11 (A.1, A.3, A.5, A.10, A.11) and docs/model.md §4
+(the Hill target). Description of the method and measured numbers: docs/model.md §11.4.
 
 Conventions: x in units of h; u [h/s] = sf * v with v in lceopt/s; u > 0 (v > 0) is lengthening,
 v < 0 shortening. Forces are relative, F/F0, with F0 the isometric force at a = 1.
@@ -190,7 +190,7 @@ def _p(rates: HuxleyRates):
 
 
 def steady_fv(v, rates: HuxleyRates = HuxleyRates(), a: float = 1.0, dx: float = 0.002):
-    """Steady-state Huxley force F/F0 at constant CE velocity v [lceopt/s] (crossbridge.md A.10).
+    """Steady-state Huxley force F/F0 at constant CE velocity v [lceopt/s] (docs/model.md §11.4 (A.10)).
 
     Parameters
     ----------
@@ -201,7 +201,7 @@ def steady_fv(v, rates: HuxleyRates = HuxleyRates(), a: float = 1.0, dx: float =
     a : float
         Attachment source factor q * fisom (A.2, A.4); the result is linear in a.
     dx : float
-        Cell width along x [h]. 0.002 is converged to ~1e-5 F0 (see docs/huxley_fv.md).
+        Cell width along x [h]. 0.002 is converged to ~1e-5 F0 (see docs/model.md §11.4).
 
     Returns
     -------
@@ -246,13 +246,13 @@ def steady_distribution(v: float, rates: HuxleyRates = HuxleyRates(), a: float =
 
 
 # --------------------------------------------------------------------------------------------
-# Hill target (model.md 4.5, crossbridge.md A.11)
+# Hill target (docs/model.md §4, docs/model.md §11.4 (A.11))
 # --------------------------------------------------------------------------------------------
 
 
 def hill_fv_target(v, arel: float = 0.41, brel: float = 5.2, fasympt: float = 1.5,
                    slopfac: float = 2.0):
-    """Hill CE force-velocity F/F0 at q = 1, lcerel = 1 (model.md 4.5; crossbridge.md A.11).
+    """Hill CE force-velocity F/F0 at q = 1, lcerel = 1 (docs/model.md §4; docs/model.md §11.4 (A.11)).
 
     Concentric (v <= 0): F = (brel + arel v)/(brel - v), the inverse of
     v = brel (F - 1)/(F + arel); F(0) = 1, F(-brel/arel) = 0.
@@ -318,7 +318,7 @@ def fit_rates(v_grid=np.linspace(-12.0, 8.0, 41), eps: float = 0.05,
               starts: Sequence[Sequence[float]] = DEFAULT_STARTS,
               target: Callable = hill_fv_target, g1: float = 0.0, sf: float = 130.0,
               dx: float = 0.002, tol: float = 1e-12) -> FitResult:
-    """Fit (f1, g2, g3) so the steady Huxley F-v matches ``target`` (crossbridge.md A.11).
+    """Fit (f1, g2, g3) so the steady Huxley F-v matches ``target`` (docs/model.md §11.4 (A.11)).
 
     Vertical residuals F_huxley(v) - target(v) on ``v_grid`` [lceopt/s], parameters
     log(f1), log(g2), log(g3) (g1 fixed), ``scipy.optimize.least_squares`` (trf, 2-point
@@ -429,7 +429,7 @@ def constant_velocity_force(v, duration=0.05, rates: HuxleyRates = HuxleyRates()
                             prune=1e-20):
     """F/F0 over time of one CE at constant velocity v (lce_opt/s) from isometric rest, a = 1 (f_L = q = 1).
 
-    The same bins, rates, Heun step and pruning as the reference kernel (crossbridge.md A.2, A.9):
+    The same bins, rates, Heun step and pruning as the reference kernel (docs/model.md §11, §11.1 (A.2, A.9)):
     the test of the time-dependent scheme against `steady_fv` (A.10). Returns (t, F/F0).
     """
     from .model.huxley import n_iso_vec

@@ -1,10 +1,10 @@
-"""The initial state: static equilibrium in the squat (model.md §7) or an explicit state.
+"""The initial state: static equilibrium in the squat (docs/model.md §7) or an explicit state.
 
-2019 rule (van Soest, Casius & Lemaire 2019, §2.5; model.md §7.2): the bi-articular SEE forces are
+2019 rule (van Soest, Casius & Lemaire 2019, §2.5; docs/model.md §7): the bi-articular SEE forces are
 fixed (100 N), the mono-articular ones follow from the static moment balance at the posture, each
 CE is isometric at rest (F_SE = q f_L Fmax + F_PE), and the activation is inverted at steady state,
 so CE velocities and dgamma/dt are exactly zero at t = 0. The posture is kept exactly by default
-(a -1.69 N m toe residual remains for set A, §7.1); the option com_over_toe solves phi_1 so that
+(a -1.69 N m toe residual remains for set A, docs/model.md §7); the option com_over_toe solves phi_1 so that
 the whole-body COM is above the toe.
 """
 from __future__ import annotations
@@ -37,7 +37,7 @@ class InitialState(NamedTuple):
 
 
 def required_moments(phi, sp) -> np.ndarray:
-    """Static joint moments (toe, ankle, knee, hip) the muscles must supply: g sum_{i>=j} m_i (x_i - x_j), §3.2."""
+    """Static joint moments (toe, ankle, knee, hip) the muscles must supply: g sum_{i>=j} m_i (x_i - x_j), docs/model.md §3."""
     l, d, m, _, g = P.skeleton_arrays(sp)
     r = segment_com(np.asarray(phi, float), chain_coefficients(l, d))
     joint_x = np.concatenate([[0.0], np.cumsum(l[:3] * np.cos(phi[:3]))])
@@ -45,7 +45,7 @@ def required_moments(phi, sp) -> np.ndarray:
 
 
 def com_over_toe_phi1(phi, sp) -> float:
-    """phi_1 (rad) that puts the whole-body COM exactly above the toe, the other angles fixed (§7.1 option)."""
+    """phi_1 (rad) that puts the whole-body COM exactly above the toe, the other angles fixed (docs/model.md §7 option)."""
     l, d, m, _, _ = P.skeleton_arrays(sp)
     a = chain_coefficients(l, d)
 
@@ -57,7 +57,7 @@ def com_over_toe_phi1(phi, sp) -> float:
 
 
 def equilibrium_state(config: Config, arrays: P.ModelArrays) -> InitialState:
-    """Static equilibrium by the 2019 rule (§7.2), at the configured or the parameter set's squat posture."""
+    """Static equilibrium by the 2019 rule (docs/model.md §7), at the configured or the parameter set's squat posture."""
     sp, mp, ip = arrays.sp, arrays.mp, arrays.ip
     ic = config.initial_state
     phi = np.array(ic.phi if ic.phi is not None else arrays.squat_phi, float)

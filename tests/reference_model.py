@@ -1,8 +1,8 @@
 """An independent plain-NumPy implementation of the squat-jump push-off, integrated with SciPy.
 
 This is the reference against which the jumpopt integrators are tested. It is written directly from
-`shared/reference/model.md` (§2 skeleton in the 4x4 mass-matrix form, §3 MTC geometry, §4 SEE/PEE/CE,
-§5 activation, §6 stimulation, §2.1 heel contact, §8.2-8.3 take-off, guards and height) and does NOT
+`docs/model.md` (docs/model.md §2 skeleton in the 4x4 mass-matrix form, docs/model.md §3 MTC geometry, docs/model.md §4 SEE/PEE/CE,
+docs/model.md §5 activation, docs/model.md §6 stimulation, docs/model.md §2 heel contact, docs/model.md §9 take-off, guards and height) and does NOT
 import any of jumpopt's physics (jumpopt.model.*, jumpopt.simulate.*). From jumpopt it takes only the
 config (model flags, activation constants, integrator guards), the raw parameter-set tables and -- in
 `initial_state` -- the equilibrium start, which is tested elsewhere.
@@ -14,7 +14,7 @@ Integration: `solve_ivp` (DOP853, rtol = atol = 1e-12 by default) split at the s
 (0, t_max), so that STIM is constant on each piece (STIM = stim0 for t <= T, 1 for t > T: on the piece
 that starts at T the muscle is on). Terminal events: take-off (F_y falls through 0, direction -1) and the
 lcerel guards (lcerel - lo, hi - lcerel, direction -1). When DOP853 fails or needs too many RHS calls
-(a stall, near the f_L floor, model.md §4.5), the whole run is redone with Radau (rtol 1e-10).
+(a stall, near the f_L floor, docs/model.md §4), the whole run is redone with Radau (rtol 1e-10).
 """
 from __future__ import annotations
 
@@ -139,16 +139,16 @@ def build_model(config) -> RefModel:
 
 
 # ------------------------------------------------------------------------------------------------
-# model pieces (each a direct transcription of one model.md section)
+# model pieces (each a direct transcription of one docs/model.md section)
 
 
 def relative_angles(phi):
-    """(ankle, knee, hip) relative joint angles, model.md §1."""
+    """(ankle, knee, hip) relative joint angles, docs/model.md §2."""
     return np.array([phi[1] - phi[0], phi[2] - phi[1], phi[3] - phi[2]])
 
 
 def mtc_geometry(mdl: RefModel, phi):
-    """MTC lengths (6) and moment arms r_jm (3 joints x 6), model.md §3."""
+    """MTC lengths (6) and moment arms r_jm (3 joints x 6), docs/model.md §3."""
     pr = relative_angles(phi)[:, None]
     L = (mdl.a0 + mdl.a1 * pr + mdl.a2 * pr * pr).sum(axis=0)
     r = mdl.a1 + 2.0 * mdl.a2 * pr
@@ -156,14 +156,14 @@ def mtc_geometry(mdl: RefModel, phi):
 
 
 def force_length(mdl: RefModel, lcerel):
-    """Isometric CE force-length f_L, model.md §4.3 (quartic or parabola, with floor)."""
+    """Isometric CE force-length f_L, docs/model.md §4 (quartic or parabola, with floor)."""
     u = (lcerel - 1.0) / mdl.width
     f = 1.0 - (u ** 4 if mdl.quartic else u * u)
     return np.maximum(f, mdl.fl_floor)
 
 
 def active_state(mdl: RefModel, gamma, lcerel):
-    """q from gamma, model.md §5.1 (Hatze, length dependent) or §5.2 (Lemaire)."""
+    """q from gamma, docs/model.md §5 (Hatze, length dependent) or docs/model.md §5 (Lemaire)."""
     if mdl.lemaire:
         gn = np.maximum(gamma, 0.0) ** mdl.n_act
         kn = mdl.k_act ** mdl.n_act
@@ -174,7 +174,7 @@ def active_state(mdl: RefModel, gamma, lcerel):
 
 
 def gamma_dot(mdl: RefModel, gamma, stim):
-    """dgamma/dt, model.md §5.1 / §5.2."""
+    """dgamma/dt, docs/model.md §5."""
     if mdl.lemaire:
         tau = np.where(stim >= gamma, mdl.tau_act, mdl.tau_deact)
         return (stim - gamma) / tau
@@ -182,7 +182,7 @@ def gamma_dot(mdl: RefModel, gamma, stim):
 
 
 def fv_velocity(mdl: RefModel, fcerel, q, fl, lcerel):
-    """vcerel (lce_opt/s) from the CE force by inverting the Hill F-v relation, model.md §4.4/§4.5."""
+    """vcerel (lce_opt/s) from the CE force by inverting the Hill F-v relation, docs/model.md §4."""
     x = fcerel / q
     if mdl.fv2019:
         vfact = np.ones_like(q)
@@ -209,7 +209,7 @@ def fv_velocity(mdl: RefModel, fcerel, q, fl, lcerel):
 
 
 def muscle_forces(mdl: RefModel, phi, lcerel):
-    """SEE force, PEE force, CE force (N) and MTC lengths, moment arms, model.md §4.1-4.2."""
+    """SEE force, PEE force, CE force (N) and MTC lengths, moment arms, docs/model.md §4."""
     L, r = mtc_geometry(mdl, phi)
     lce = lcerel * mdl.lce_opt
     dse = L - lce - mdl.lse0
@@ -224,7 +224,7 @@ def muscle_forces(mdl: RefModel, phi, lcerel):
 
 
 def joint_moments(mdl: RefModel, phi, phid, fse, r):
-    """(M_1 heel, M_ankle, M_knee, M_hip) in N m, model.md §3.2 and the heel spring of §2.1."""
+    """(M_1 heel, M_ankle, M_knee, M_hip) in N m, docs/model.md §3 and the heel spring of docs/model.md §2."""
     Mj = np.zeros(4)
     if mdl.muscles_on:
         Mj[1:] = -(r * fse).sum(axis=1)
@@ -234,7 +234,7 @@ def joint_moments(mdl: RefModel, phi, phid, fse, r):
 
 
 def skeleton_accel(mdl: RefModel, phi, phid, Mj):
-    """phi-double-dot from M(phi) phidd = c + Q_g + Q_M (model.md §2.4), toe hinged at the origin."""
+    """phi-double-dot from M(phi) phidd = c + Q_g + Q_M (docs/model.md §2), toe hinged at the origin."""
     dphi = phi[:, None] - phi[None, :]           # phi_j - phi_k
     Mmat = mdl.mA * np.cos(dphi) + np.diag(mdl.I)
     c = (mdl.mA * np.sin(-dphi) * (phid * phid)[None, :]).sum(axis=1)   # sin(phi_k - phi_j)
@@ -244,7 +244,7 @@ def skeleton_accel(mdl: RefModel, phi, phid, Mj):
 
 
 def com_kinematics(mdl: RefModel, phi, phid, phidd=None):
-    """Whole-body COM (x, y), its velocity (vx, vy) and, with phidd, its acceleration (ax, ay); §2.2."""
+    """Whole-body COM (x, y), its velocity (vx, vy) and, with phidd, its acceleration (ax, ay); docs/model.md §2."""
     cs, sn = np.cos(phi), np.sin(phi)
     w = mdl.ma / mdl.M_total                    # sum_i m_i a_ik / M
     pos = np.array([w @ cs, w @ sn])
@@ -295,7 +295,7 @@ def initial_state(config):
 
 
 def height_of(mdl: RefModel, y):
-    """Peak COM height from a take-off state, model.md §8.3 (g = the config's gravity)."""
+    """Peak COM height from a take-off state, docs/model.md §9 (g = the config's gravity)."""
     pos, vel = com_kinematics(mdl, y[I_PHI:I_PHI + 4], y[I_PHID:I_PHID + 4])
     return float(pos[1] + max(vel[1], 0.0) ** 2 / (2.0 * mdl.g))
 
@@ -382,7 +382,7 @@ def reference_jump(config, switch_times, rtol=1e-12, atol=1e-12, method="DOP853"
     """Integrate one push-off with SciPy; dict(takeoff_time, height, status, t_stop, sol, ...).
 
     takeoff_time is the take-off time for status 'ok' and the stop time otherwise. height is
-    y_com + max(vy, 0)^2/(2g) at take-off, y_com at other stops (model.md §8.2-8.3). `sol(t)` is the
+    y_com + max(vy, 0)^2/(2g) at take-off, y_com at other stops (docs/model.md §9). `sol(t)` is the
     dense state (26,) over [0, t_stop]. Falls back to Radau (rtol = atol = 1e-10) when `method` fails
     or exceeds max_nfev RHS calls / max_seconds.
     """

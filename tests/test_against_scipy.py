@@ -1,13 +1,13 @@
 """jumpopt's integrators against an independent NumPy/SciPy implementation (tests/reference_model.py).
 
-The reference integrates the model.md equations with solve_ivp (DOP853, rtol = atol = 1e-12, split at the
+The reference integrates the docs/model.md equations with solve_ivp (DOP853, rtol = atol = 1e-12, split at the
 switch times, terminal take-off and lcerel-guard events). Patterns (s, order sol gas vas rec glu ham):
 
-- P1: the Hatze-variant Nelder-Mead optimum of model.md §10 (the config default); PEE and heel idle.
+- P1: the Hatze-variant Nelder-Mead optimum of docs/model.md §6 (the config default); PEE and heel idle.
 - P2: a near-optimum of the 2019 Hill model (Nelder-Mead on jumpopt from P1: 1.5156 m); PEE and heel idle.
-- P3: P2 delayed by about 0.1 s (the body drifts from the toe residual while waiting, §7.1).
+- P3: P2 delayed by about 0.1 s (the body drifts from the toe residual while waiting, docs/model.md §7).
 - P4: a late plantar-flexor pattern: the feet rotate heel-down, the heel spring and the sol/gas PEE engage.
-- P5: early vasti with late sol/gas (§2.1/§4.2 hint): heel spring ~600 N m, soleus PEE ~1.8 kN.
+- P5: early vasti with late sol/gas (docs/model.md §2, §4 hint): heel spring ~600 N m, soleus PEE ~1.8 kN.
 - G: the jumper_2017 "closely replicating van Soest 1993" onsets: the soleus CE shortens to the 0.3 guard
   before take-off (status lcerel_out at 0.29605 s).
 
@@ -61,7 +61,7 @@ def ref(cfg, name):
 
 
 def test_reference_initial_state_matches_spec(cfg):
-    """model.md §7.1/§7.2: at t = 0 the CEs and gamma are at rest; the toe residual accelerates all
+    """docs/model.md §7: at t = 0 the CEs and gamma are at rest; the toe residual accelerates all
     four segments by about [4.44, -0.44, -1.58, -0.06] rad/s^2 and F_y = 799.5 N (< body weight 806.9 N)."""
     mdl = build_model(cfg)
     y0, stim0 = initial_state(cfg)
@@ -77,8 +77,8 @@ def test_reference_initial_state_matches_spec(cfg):
 
 @pytest.mark.parametrize("fv", ["2019", "1993"])
 def test_reference_force_velocity_properties(cfg, fv):
-    """model.md §4.4: v = 0 at x = f_L, eccentric slope = concentric slope / slopfac, tail tangent to the
-    hyperbola at x* with slope vfact*sloplin; §4.5 (2019): v_max = brel/arel at every q and length."""
+    """docs/model.md §4: v = 0 at x = f_L, eccentric slope = concentric slope / slopfac, tail tangent to the
+    hyperbola at x* with slope vfact*sloplin; docs/model.md §4 (2019): v_max = brel/arel at every q and length."""
     mdl = build_model(with_overrides(cfg, {"model.force_velocity": fv}))
     from reference_model import force_length, fv_velocity
     for q, l in ((1.0, 1.0), (0.2, 0.8), (0.6, 1.25)):
@@ -149,7 +149,7 @@ def test_pee_and_heel_engaged(cfg, name):
 
 @pytest.mark.parametrize("name", IDLE)
 def test_pee_and_heel_idle_in_good_jumps(cfg, name):
-    """model.md §4.2/§2.1: PEE and heel contact are inactive in good jumps."""
+    """docs/model.md §4, §2: PEE and heel contact are inactive in good jumps."""
     fpe_ref, heel_ref, fpe_jo, heel_jo = _engagement(cfg, name)
     assert np.all(fpe_ref == 0.0) and np.all(fpe_jo == 0.0)
     assert heel_ref == 0.0 and heel_jo == 0.0
@@ -184,7 +184,7 @@ def test_heun_breakpoint_matches_reference(cfg, name):
 
 @pytest.mark.parametrize("name", list(PATTERNS))
 def test_ce_work_matches_reference(cfg, name):
-    """CE work per muscle to take-off (model.md §8.5), J: the reference's work states."""
+    """CE work per muscle to take-off (docs/model.md §9), J: the reference's work states."""
     r = ref(cfg, name)
     a = jumpopt_run(cfg, PATTERNS[name], ADAPTIVE)
     w_ref = r["y"][20:26]
@@ -346,7 +346,7 @@ def test_reference_dop853_vs_radau_all(cfg, name):
 
 @pytest.mark.slow
 def test_stiff_heel_off_case(cfg):
-    """Without heel contact P4 turns the feet far through the floor into the f_L floor (stiff, §4.5):
+    """Without heel contact P4 turns the feet far through the floor into the f_L floor (stiff, docs/model.md §4):
     DOP853 stalls, the reference falls back to Radau; jumpopt's adaptive integrator must stop with a
     status (step_cap) rather than hang, and Heun must stay finite."""
     vcfg = with_overrides(cfg, {"model.heel_contact": False})

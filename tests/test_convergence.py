@@ -3,7 +3,7 @@
 Errors in take-off time and height against tests/reference_model.py (DOP853, rtol = atol = 1e-12) at
 dt = 1e-4, 1e-5, 1e-6 s. Observed orders p = log10(e(h) / e(h/10)) are printed (pytest -s) and attached
 with record_property. Asserted: monotone decrease; stage mode's take-off error is the h/2 switch delay
-(first order, model.md §8.1); breakpoint mode converges faster than first order (e(1e-6) < e(1e-5)/20).
+(first order, docs/model.md §8); breakpoint mode converges faster than first order (e(1e-6) < e(1e-5)/20).
 A specific breakpoint order is not asserted: the non-smooth terms (SEE slack, PEE, heel, F-v branches)
 lower it for some patterns (measured 1.4-2.6 on these patterns).
 """

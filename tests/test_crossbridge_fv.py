@@ -1,4 +1,4 @@
-"""Huxley rate functions, steady force-velocity and rate fitting (crossbridge.md A.3, A.10, A.11)."""
+"""Huxley rate functions, steady force-velocity and rate fitting (docs/model.md §11.4 (A.3, A.10, A.11))."""
 
 import math
 
@@ -18,7 +18,7 @@ from jumpopt.model.huxley import HuxleyRates, n_iso, rate_f, rate_g, rates, rate
 
 P19 = (943.0, 3023.0, 1382.0)
 
-# crossbridge.md A.10 reference table: v, unsmoothed, eps = 0.05, eps = 0.1, Hill
+# docs/model.md §11.4 (A.10) reference table: v, unsmoothed, eps = 0.05, eps = 0.1, Hill
 A10 = np.array([
     [-12, 0.038, 0.033, 0.027, 0.016],
     [-8, 0.147, 0.145, 0.143, 0.146],

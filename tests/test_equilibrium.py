@@ -1,4 +1,4 @@
-"""Static start (model.md §7): the §7.3 numbers to their printed digits, and rest at t = 0."""
+"""Static start (docs/model.md §7): the docs/model.md §7 numbers to their printed digits, and rest at t = 0."""
 import numpy as np
 import pytest
 
@@ -22,7 +22,7 @@ def set_b_equilibrium(wong_config):
     """configs/wong2016.toml turned into an equilibrium start at fi22."""
     over = {f"initial_state.{k}": None for k in EXPLICIT_KEYS}
     over["initial_state.mode"] = "equilibrium"
-    over["model.com_distance"] = None      # set B's own d (d4 = 0.2922 m), as in the model.md §7.3 tables
+    over["model.com_distance"] = None      # set B's own d (d4 = 0.2922 m), as in the docs/model.md §7 tables
     return with_overrides(wong_config, over)
 
 
@@ -32,7 +32,7 @@ def variant(cfg, **kv):
 
 
 def test_set_a_numbers(hill_config):
-    """Set A, row-11 posture, 100-N rule: F_SEE, SEE elongation, lcerel0, q0 and STIM0 (§7.3)."""
+    """Set A, row-11 posture, 100-N rule: F_SEE, SEE elongation, lcerel0, q0 and STIM0 (docs/model.md §7)."""
     arr = P.build_model_arrays(hill_config)
     st = equilibrium_state(hill_config, arr)
     printed(st.fse, [2059.013, 100, 3475.540, 100, 1849.922, 100], 3)
@@ -52,7 +52,7 @@ def test_set_a_numbers(hill_config):
 
 
 def test_posture_numbers(hill_config, wong_config):
-    """MTC lengths, required moments (§3 table), squat COM and standing heights (§8.4)."""
+    """MTC lengths, required moments (docs/model.md §3 table), squat COM and standing heights (docs/model.md §9)."""
     arr = P.build_model_arrays(hill_config)
     lmtc = mtc_length(arr.squat_phi, arr.mp)
     printed(lmtc, [0.303332, 0.440133, 0.286733, 0.426618, 0.370488, 0.507322], 6)
@@ -70,7 +70,7 @@ def test_posture_numbers(hill_config, wong_config):
 
 
 def test_set_b_numbers(wong_config):
-    """Set B, fi22, 100-N rule (§7.3): F_SEE and lcerel0."""
+    """Set B, fi22, 100-N rule (docs/model.md §7): F_SEE and lcerel0."""
     cfg = set_b_equilibrium(wong_config)
     st = equilibrium_state(cfg, P.build_model_arrays(cfg))
     printed(st.fse, [2971.421, 100, 2807.906, 100, 1818.075, 100], 3)
@@ -89,19 +89,19 @@ def rates_at_start(config):
 
 @pytest.mark.parametrize("fl,act", [("quartic", "lemaire"), ("parabolic", "hatze")])
 def test_rest_at_start(hill_config, fl, act):
-    """CE velocities and dgamma/dt vanish at t = 0; with phi0 kept, phidd are the toe residual's (§7.1)."""
+    """CE velocities and dgamma/dt vanish at t = 0; with phi0 kept, phidd are the toe residual's (docs/model.md §7)."""
     cfg = variant(hill_config, model__force_length=fl, model__activation=act)
     sim, dy, w = rates_at_start(cfg)
     assert np.abs(dy[L.Y_CE:L.Y_CE + 6]).max() < 1e-9
     assert np.abs(dy[L.Y_GAMMA:L.Y_GAMMA + 6]).max() < 1e-9
     if (fl, act) == ("quartic", "lemaire"):
-        # model.md §7.1 quotes "about" these values: agreement to 0.01 rad/s^2
+        # docs/model.md §7 quotes "about" these values: agreement to 0.01 rad/s^2
         np.testing.assert_allclose(dy[L.Y_PHID:L.Y_PHID + 4], [4.44, -0.44, -1.58, -0.06], atol=0.01)
         printed([w[L.W_FY]], [799.5], 1)
 
 
 def test_com_over_toe_rests_completely(hill_config):
-    """With the COM put over the toe, the segment accelerations vanish too; phi_1 as in §7.1."""
+    """With the COM put over the toe, the segment accelerations vanish too; phi_1 as in docs/model.md §7."""
     cfg = variant(hill_config, initial_state__com_over_toe=True)
     sim, dy, w = rates_at_start(cfg)
     assert sim.init.phi[0] == pytest.approx(2.26695211705, abs=1e-10)

@@ -1,4 +1,4 @@
-"""Hill CE force-velocity (model.md §4.4-4.5) and force-length (§4.3), and activation (§5)."""
+"""Hill CE force-velocity (docs/model.md §4) and force-length (docs/model.md §4), and activation (docs/model.md §5)."""
 import math
 
 import numpy as np

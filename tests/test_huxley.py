@@ -1,4 +1,4 @@
-"""The reference Huxley CE in the jump (crossbridge.md Part A): rest, steady state, balance, stability."""
+"""The reference Huxley CE in the jump (docs/model.md §11): rest, steady state, balance, stability."""
 import math
 import os
 from concurrent.futures import ProcessPoolExecutor

@@ -1,4 +1,4 @@
-"""The distribution-moment Huxley CE (muscle = "huxley-dm"; docs/huxley_dm.md, Zahalak 1981, crossbridge.md Part A)."""
+"""The distribution-moment Huxley CE (muscle = "huxley-dm"; docs/model.md §11.3, Zahalak 1981, docs/model.md §11)."""
 import math
 
 import numpy as np

@@ -1,4 +1,4 @@
-"""huxley-fast (crossbridge.md Part D) against the reference Huxley solver, and its own invariants."""
+"""huxley-fast (docs/model.md §11.2) against the reference Huxley solver, and its own invariants."""
 import math
 import os
 from concurrent.futures import ProcessPoolExecutor

@@ -1,4 +1,4 @@
-"""Any switch-time vector gives a result: no exception, no NaN, a status for every failure (model.md §8.2)."""
+"""Any switch-time vector gives a result: no exception, no NaN, a status for every failure (docs/model.md §9)."""
 import itertools
 import math
 import os

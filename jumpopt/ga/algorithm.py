@@ -13,7 +13,7 @@ sequence as an uninterrupted instance.
 
 Defaults and the evidence behind them
 -------------------------------------
-Reference §9 proposes plain binary coding, n_elite = 1, binary tournament, uniform crossover
+docs/model.md §12 (the 2019 study) proposes plain binary coding, n_elite = 1, binary tournament, uniform crossover
 (p = 0.5 per bit) with rate 0.8 and per-bit mutation 1/n_bits. The defaults keep all of that
 except ``coding="gray"`` and ``n_elite=5``, chosen by the acceptance test in ``tests/test_ga.py``:
 maximise f(T) = -sum((T_i - T*_i)^2) on [0, 0.5]^6, 16 bits, population 100, at most 5e4
@@ -21,7 +21,7 @@ simulations, T* = (0.0312, 0.25001, 0.4321, 0.1, 0.37, 0.0047); grid optimum gen
 (0x0ff9, 0x8001, 0xdd3b, 0x3333, 0xbd70, 0x0268), gene 2 one step above the binary Hamming
 cliff 0x7fff/0x8000. Gap to the grid optimum, seeds 0..9 (pass: < 1e-9)::
 
-    binary, n_elite=1 (§9)  2.5e-05 7.8e-10 6.8e-07 3.5e-10 5.6e-05 5.4e-05 3.9e-05 2.9e-05 2.5e-05 5.4e-05   2/10
+    binary, n_elite=1 (§12) 2.5e-05 7.8e-10 6.8e-07 3.5e-10 5.6e-05 5.4e-05 3.9e-05 2.9e-05 2.5e-05 5.4e-05   2/10
     binary, n_elite=5       1.8e-08 1.5e-09 6.5e-04 3.9e-09 2.4e-06 6.4e-07 2.5e-05 2.5e-05 6.5e-04 6.4e-05   0/10
     gray,   n_elite=1       1.2e-10 4.3e-10 6.4e-11 3.7e-10 6.2e-11 8.8e-11 2.2e-10 4.0e-10 4.7e-11 1.4e-11  10/10
     gray,   n_elite=5       0 (the grid optimum itself) for every seed                                       10/10
@@ -65,9 +65,9 @@ class GeneticAlgorithm:
     seed : int >= 0; the Generator is ``Generator(PCG64(SeedSequence(seed)))``.
     bits : bits per gene, 1..32.
     population_size : individuals per generation (>= 2).
-    coding : "gray" (default; reference §9 says binary) or "binary" (see ``encoding``).
+    coding : "gray" (default; docs/model.md §12 says binary) or "binary" (see ``encoding``).
     n_elite : best genomes copied unchanged into the next generation (0 <= n_elite < population);
-        default 5 (reference §9 says 1; see the module docstring).
+        default 5 (docs/model.md §12 says 1; see the module docstring).
     tournament_size : entrants per tournament, drawn with replacement (>= 1).
     crossover : "uniform" (per-bit swap, p = 0.5), "one_point" or "two_point".
     crossover_rate : probability that a pair of parents is crossed (else cloned), in [0, 1].

@@ -1,4 +1,4 @@
-"""Muscle-skeleton interaction: MTC length polynomials, moment arms, joint moments (model.md §3).
+"""Muscle-skeleton interaction: MTC length polynomials, moment arms, joint moments (docs/model.md §3).
 
 Source: van Soest & Bobbert (1993) polynomials, coefficients from muspar.dat rows 20-31 (columns
 MP_A0, MP_A1, MP_A2 of the muscle matrix mp, one per joint ankle, knee, hip; no muscle crosses the
@@ -12,7 +12,7 @@ from .params import MP_A0, MP_A1, MP_A2
 
 @njit(cache=True)
 def relative_angles(phi):
-    """(ankle, knee, hip) relative joint angles phi_(j+1) - phi_j (rad), model.md §1."""
+    """(ankle, knee, hip) relative joint angles phi_(j+1) - phi_j (rad), docs/model.md §2."""
     rel = np.empty(3)
     for j in range(3):
         rel[j] = phi[j + 1] - phi[j]
@@ -21,7 +21,7 @@ def relative_angles(phi):
 
 @njit(cache=True)
 def mtc_kinematics(phi, phid, mp):
-    """MTC lengths L_m (m), velocities dL_m/dt (m/s) and moment arms r_jm (3x6, m/rad), §3.1-3.2.
+    """MTC lengths L_m (m), velocities dL_m/dt (m/s) and moment arms r_jm (3x6, m/rad), docs/model.md §3.
 
     L_m = sum_j a0_jm + a1_jm phi_rel_j + a2_jm phi_rel_j^2;  r_jm = dL_m/dphi_rel_j = a1_jm + 2 a2_jm phi_rel_j;
     dL_m/dt = sum_j r_jm dphi_rel_j/dt.
@@ -53,7 +53,7 @@ def moment_arms(phi, mp):
 
 @njit(cache=True)
 def joint_moments(r, fse):
-    """M_j = -sum_m r_jm F_SE,m (N m) at ankle, knee, hip (virtual work), §3.2."""
+    """M_j = -sum_m r_jm F_SE,m (N m) at ankle, knee, hip (virtual work), docs/model.md §3."""
     out = np.zeros(3)
     for j in range(3):
         for m in range(r.shape[1]):

@@ -7,7 +7,7 @@ Sources
 * van Soest, Casius, Lemaire (2019) *J Biomech*, Appendix A, eqs. (A2)-(A3) and Fig. A1:
   f1 = 943, g1 = 0, g2 = 3023, g3 = 1382 s^-1, smoothed "using a sine function in an
   interval of 0.1 h around the transition points".
-* Project reference: ``shared/reference/crossbridge.md`` A.1 (units, sf = 130) and A.3
+* docs/model.md §11.4 (A.1) (units, sf = 130) and A.3
   (rate functions and the C1 cosine smoothing, ``rateFunc_v5`` form, eps = 0.05 h).
 
 Units and conventions
@@ -61,7 +61,7 @@ __all__ = [
 
 
 class HuxleyRates(NamedTuple):
-    """Parameters of the 2019 Huxley rate functions (crossbridge.md A.1, A.3).
+    """Parameters of the 2019 Huxley rate functions (docs/model.md §11.4 (A.1, A.3)).
 
     Attributes
     ----------
@@ -93,7 +93,7 @@ class HuxleyRates(NamedTuple):
 
 @numba.njit(cache=True)
 def rate_f(x, f1, eps):
-    """Attachment rate f(x) [s^-1] at bond length x [h] (crossbridge.md A.3).
+    """Attachment rate f(x) [s^-1] at bond length x [h] (docs/model.md §11.4 (A.3)).
 
     ``eps`` [h] is the cosine-blend half-width; ``eps <= 0`` gives the step f1 on [0, 1].
     Source: van Soest, Casius & Lemaire 2019, eq. (A2); Lemaire et al. 2016.
@@ -113,7 +113,7 @@ def rate_f(x, f1, eps):
 
 @numba.njit(cache=True)
 def rate_g(x, g1, g2, g3, eps):
-    """Detachment rate g(x) [s^-1] at bond length x [h] (crossbridge.md A.3).
+    """Detachment rate g(x) [s^-1] at bond length x [h] (docs/model.md §11.4 (A.3)).
 
     Quadratic tails g2 (1 + x^2) (x < 0) and g3 (1 + (x-1)^2) (x > 1), g1 inside; with
     ``eps > 0`` the steps are C1 cosine blends and the tails start at -eps and 1 + eps.
@@ -187,7 +187,7 @@ def n_iso_vec(x, p: HuxleyRates = HuxleyRates()):
 
 
 # --------------------------------------------------------------------------------------------
-# bins, force and velocity of the distribution (crossbridge.md A.2, A.5, A.6)
+# bins, force and velocity of the distribution (docs/model.md §11 (A.2, A.5, A.6))
 
 
 @numba.njit(cache=True)

@@ -3,13 +3,13 @@
 Sources
 -------
 * Zahalak (1981) Math Biosci 55:89-114: moment equations of the Huxley PDE and the Gaussian closure.
-* Project reference ``shared/reference/crossbridge.md`` Part A (A.2 PDE, A.3 rates, A.4 source
+* docs/model.md §11 (A.2 PDE, A.3 rates, A.4 source
   factor a = q f_L, A.5 force, A.6 velocity constraint). B.6 gives the moment equations of the ISB
-  model; the ones here are derived for Part A in ``docs/huxley_dm.md``.
+  model; the ones here are derived for Part A in docs/model.md §11.3.
 
 Units and conventions
 ---------------------
-x in units of h; u [h/s] = sf * lce'/lce_opt, u > 0 lengthening (crossbridge.md convention);
+x in units of h; u [h/s] = sf * lce'/lce_opt, u > 0 lengthening (docs/model.md §11 convention);
 rates in s^-1; n is the attached fraction per h, so the moments Q_lambda = int x^lambda n dx have
 units h^lambda.
 
@@ -27,12 +27,12 @@ Quadrature of the losses
 The A.3 rates are piecewise: quadratic tails g2 (1 + (x + eps)^2) below -eps and g3 (1 + (x - 1 - eps)^2)
 above 1 + eps, the constant f1 + g1 on [eps, 1 - eps], and cosine blends on [-eps, eps] and
 [1 - eps, 1 + eps]. The polynomial pieces are integrated exactly against the Gaussian (truncated
-normal moments, Zahalak 1981 appendix; crossbridge.md B.6); only the two blend intervals use
+normal moments, Zahalak 1981 appendix; docs/model.md §11.3 (B.6)); only the two blend intervals use
 Gauss-Legendre quadrature with ``nq`` nodes each, whose rates are tabulated once. The integrand is
 analytic on each blend, so a few nodes reach machine precision (unlike Gauss-Hermite over the
 whole line, which converges slowly across the C1 kinks of the rates).
 
-State variables and guards (docs/huxley_dm.md)
+State variables and guards (docs/model.md §11.3)
 ----------------------------------------------
 The simulation integrates the shape state z = (ln Q0, p, ln sigma^2) (`shape_rates`), an exact change of
 variables of the moment equations: Q0 > 0 and sigma^2 > 0 by construction, Q0 enters only through the
@@ -134,7 +134,7 @@ def _std_moments(ta, pa, ca, tb, pb, cb):
     """M_k = int_ta^tb tau^k phi dtau, k = 0..4, from tau, phi and upper-tail mass at both ends (Zahalak 1981 app. A).
 
     M_0 = c(ta) - c(tb), M_1 = phi(ta) - phi(tb), M_k = (k - 1) M_(k-2) + ta^(k-1) phi(ta) - tb^(k-1) phi(tb)
-    (crossbridge.md B.6). An infinite end is tau = -+40 with phi = 0 and mass 1 or 0.
+    (docs/model.md §11.3 (B.6)). An infinite end is tau = -+40 with phi = 0 and mass 1 or 0.
     """
     m0 = ca - cb
     m1 = pa - pb
@@ -158,7 +158,7 @@ def _raw_moments(m0, m1, m2, m3, m4, p, s):
 
 @numba.njit(cache=True)
 def truncated_moments(alpha, beta, p, sigma):
-    """J_k = int_alpha^beta x^k N(x; p, sigma^2) dx, k = 0..4 [h^k] (Zahalak 1981 appendix A; crossbridge.md B.6).
+    """J_k = int_alpha^beta x^k N(x; p, sigma^2) dx, k = 0..4 [h^k] (Zahalak 1981 appendix A; docs/model.md §11.3 (B.6)).
 
     alpha = -inf and beta = +inf are allowed; sigma > 0. loss_moments does the same with shared breakpoints.
     """
@@ -170,7 +170,7 @@ def truncated_moments(alpha, beta, p, sigma):
 
 @numba.njit(cache=True)
 def gaussian_shape(q0, q1, q2, s0, s1, s2):
-    """Mean p [h] and variance sigma^2 [h^2] of the Gaussian closure, clamped (Zahalak 1981; docs/huxley_dm.md).
+    """Mean p [h] and variance sigma^2 [h^2] of the Gaussian closure, clamped (Zahalak 1981; docs/model.md §11.3).
 
     p = Q1/Q0 in [P_MIN, P_MAX], sigma^2 = Q2/Q0 - p^2 in [S2_MIN, S2_MAX]; for Q0 <= Q0_TINY the shape of the
     attachment source (moments S0, S1, S2) is used.
@@ -271,7 +271,7 @@ def full_rates(q, a, u, s, f1, g1, g2, g3, eps, tab, nq, out):
 
 @numba.njit(cache=True)
 def shape_rates(lq0, p, lvar, a, s0, s1, s2, f1, g1, g2, g3, eps, tab, nq):
-    """Kinetic rates of the shape state z = (ln Q0, p, ln sigma^2), K1 = a S1 - Phi1 and int g n dx (docs/huxley_dm.md).
+    """Kinetic rates of the shape state z = (ln Q0, p, ln sigma^2), K1 = a S1 - Phi1 and int g n dx (docs/model.md §11.3).
 
     The moment equations (Zahalak 1981) in the scale-free variables Q0 = e^z0, p = Q1/Q0, sigma^2 = Q2/Q0 - p^2,
     with r = a/Q0 [s^-1] and E_l = E[x^l (f + g)] over N(p, sigma^2):
@@ -361,7 +361,7 @@ def _polish(u, dm, z, iters=4):
 
 
 def steady_shape(u, dm: DMRates, guess=None):
-    """The DM steady state z = (ln Q0, p, ln sigma^2) at constant u [h/s] and a = 1 (docs/huxley_dm.md).
+    """The DM steady state z = (ln Q0, p, ln sigma^2) at constant u [h/s] and a = 1 (docs/model.md §11.3).
 
     The shape ODE is integrated from `guess` (default: the true isometric block) with scipy's Radau for 50 ms
     (> 40 of its slowest time constants) and Newton-polished; raises RuntimeError unless |dz/dt| < 1e-10 s^-1 h.

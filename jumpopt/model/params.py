@@ -50,7 +50,7 @@ class ModelArrays(NamedTuple):
     sp: np.ndarray
     mp: np.ndarray
     ip: np.ndarray
-    standing_height: float     # m, COM height upright with the heel down (model.md §8.4)
+    standing_height: float     # m, COM height upright with the heel down (docs/model.md §9)
     squat_phi: np.ndarray      # rad, the parameter set's squat posture
 
 
@@ -127,7 +127,7 @@ def skeleton_arrays(sp):
 
 
 def standing_com_height(sp) -> float:
-    """COM height upright with the heel down: phi_1 = heel angle, phi_2..4 = pi/2 (model.md §8.4)."""
+    """COM height upright with the heel down: phi_1 = heel angle, phi_2..4 = pi/2 (docs/model.md §9)."""
     from .skeleton import chain_coefficients, com_state
     l, d, m, _, _ = skeleton_arrays(sp)
     phi = np.array([sp[SP_HEEL_ANGLE], np.pi / 2, np.pi / 2, np.pi / 2])

@@ -1,9 +1,9 @@
 """Planar four-segment skeleton hinged at the toe: kinematics, COM, equations of motion.
 
 Segments 1 feet (toe->ankle), 2 shanks, 3 thighs, 4 HAT; absolute angles phi_i from the right
-horizontal, counter-clockwise positive; the toe is the origin in push-off (model.md §1, §2).
+horizontal, counter-clockwise positive; the toe is the origin in push-off (docs/model.md §2).
 Sources: van Soest & Bobbert (1993) segment model; equations of motion as in Casius et al. (2004),
-written in the reduced mass-matrix form of model.md §2.4 (the Newton-Euler form of §2.3 is kept
+written in the reduced mass-matrix form of docs/model.md §2 (the Newton-Euler form of docs/model.md §2 is kept
 as a test oracle). Lengths in m, masses in kg, inertias in kg m^2, angles in rad.
 """
 import numpy as np
@@ -12,7 +12,7 @@ from numba import njit
 
 @njit(cache=True)
 def chain_coefficients(l, d):
-    """a[i, k]: lever of segment k's angle on segment i's COM (l_k for k<i, d_i for k=i), §2.2."""
+    """a[i, k]: lever of segment k's angle on segment i's COM (l_k for k<i, d_i for k=i), docs/model.md §2."""
     a = np.zeros((4, 4))
     for i in range(4):
         for k in range(i):
@@ -23,7 +23,7 @@ def chain_coefficients(l, d):
 
 @njit(cache=True)
 def segment_com(phi, a):
-    """Segment COM positions r_i (4x2, m) with the toe at the origin, §2.2."""
+    """Segment COM positions r_i (4x2, m) with the toe at the origin, docs/model.md §2."""
     r = np.zeros((4, 2))
     for i in range(4):
         for k in range(4):
@@ -34,7 +34,7 @@ def segment_com(phi, a):
 
 @njit(cache=True)
 def segment_com_velocity(phi, phid, a):
-    """Segment COM velocities (4x2, m/s), §2.2."""
+    """Segment COM velocities (4x2, m/s), docs/model.md §2."""
     v = np.zeros((4, 2))
     for i in range(4):
         for k in range(4):
@@ -55,7 +55,7 @@ def joint_positions(phi, l):
 
 @njit(cache=True)
 def inertia_coefficients(a, m):
-    """K_jk = sum_i m_i a_ij a_ik (kg m^2) and G_k = sum_i m_i a_ik (kg m): the constant parts of §2.4."""
+    """K_jk = sum_i m_i a_ij a_ik (kg m^2) and G_k = sum_i m_i a_ik (kg m): the constant parts of docs/model.md §2."""
     K = np.zeros((4, 4))
     G = np.zeros(4)
     for i in range(4):
@@ -68,7 +68,7 @@ def inertia_coefficients(a, m):
 
 @njit(cache=True)
 def mass_matrix(c, s, K, inertia):
-    """M_jk = K_jk cos(phi_j - phi_k) + I_j delta_jk (kg m^2); c, s = cos, sin of phi, §2.4."""
+    """M_jk = K_jk cos(phi_j - phi_k) + I_j delta_jk (kg m^2); c, s = cos, sin of phi, docs/model.md §2."""
     mm = np.empty((4, 4))
     for j in range(4):
         for k in range(4):
@@ -79,7 +79,7 @@ def mass_matrix(c, s, K, inertia):
 
 @njit(cache=True)
 def velocity_forces(c, s, phid, K):
-    """c_j = sum_k K_jk sin(phi_k - phi_j) phid_k^2 (N m), §2.4."""
+    """c_j = sum_k K_jk sin(phi_k - phi_j) phid_k^2 (N m), docs/model.md §2."""
     out = np.zeros(4)
     for j in range(4):
         for k in range(4):
@@ -89,7 +89,7 @@ def velocity_forces(c, s, phid, K):
 
 @njit(cache=True)
 def segment_accelerations(c, s, phid, joint_moments, K, G, inertia, g):
-    """phidd (rad/s^2) from M phidd = c + Q_g + Q_M, Q_g,j = -g cos(phi_j) G_j, Q_M,j = M_j - M_(j+1), §2.4.
+    """phidd (rad/s^2) from M phidd = c + Q_g + Q_M, Q_g,j = -g cos(phi_j) G_j, Q_M,j = M_j - M_(j+1), docs/model.md §2.
 
     joint_moments = (M_1 heel contact, M_ankle, M_knee, M_hip) in N m.
     """
@@ -101,7 +101,7 @@ def segment_accelerations(c, s, phid, joint_moments, K, G, inertia, g):
 
 @njit(cache=True)
 def com_kinematics(c, s, phid, phidd, G, mtot):
-    """Whole-body COM (x, y, vx, vy, ax, ay) in m, m/s, m/s^2 from the mass-weighted levers G, §2.2."""
+    """Whole-body COM (x, y, vx, vy, ax, ay) in m, m/s, m/s^2 from the mass-weighted levers G, docs/model.md §2."""
     out = np.zeros(6)
     for k in range(4):
         out[0] += G[k] * c[k]
@@ -130,7 +130,7 @@ def com_state(phi, phid, a, m):
 
 @njit(cache=True)
 def heel_moment(phi1, phid1, heel_angle, stiffness, damping):
-    """Heel-floor contact moment on the feet (N m): -k (phi1 - heel_angle) - c phid1 while phi1 > heel_angle, §2.1."""
+    """Heel-floor contact moment on the feet (N m): -k (phi1 - heel_angle) - c phid1 while phi1 > heel_angle, docs/model.md §2."""
     pen = phi1 - heel_angle
     if pen <= 0.0:
         return 0.0
@@ -148,7 +148,7 @@ def mechanical_energy(phi, phid, a, m, inertia, g, heel_angle=np.inf, heel_stiff
 
 
 def newton_euler(phi, phid, joint_moments, l, d, m, inertia, g):
-    """Explicit 12x12 Newton-Euler solve, §2.3: returns (phidd, F) with F[i] the force on segment i at its distal joint.
+    """Explicit 12x12 Newton-Euler solve, docs/model.md §2: returns (phidd, F) with F[i] the force on segment i at its distal joint.
 
     Unknowns F_1x, F_1y, ..., F_4x, F_4y, phidd_1..4; the toe is fixed. A test oracle, numpy.
     """

@@ -1,4 +1,4 @@
-"""Series and parallel elastic elements: quadratic springs above slack (model.md §4.1-4.2).
+"""Series and parallel elastic elements: quadratic springs above slack (docs/model.md §4).
 
 Source: van Soest & Bobbert (1993); k_SE = Fmax/(0.04 L_SE0)^2, k_PE = 0.5 Fmax/((1 + w - 1.4) lce_opt)^2.
 Lengths in m, forces in N, stiffness coefficients in N/m^2.

@@ -30,7 +30,7 @@ def worker_id() -> str:
 class Evaluator:
     """Picklable callable: six switch times (s, sol .. ham) -> dict of RESULT_FIELDS and TIMING_FIELDS.
 
-    fitness = height, the simulator's peak COM height (m); for a failed jump that is the §8.2 value
+    fitness = height, the simulator's peak COM height (m); for a failed jump that is the docs/model.md §9 value
     (COM height at the stop), never NaN. status is the `Status` name ('ok', 't_max', ...).
     """
 

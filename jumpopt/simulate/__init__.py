@@ -105,7 +105,7 @@ class Simulator:
         return result
 
     def _result(self, T, info, y, z, rec) -> SimResult:
-        """Assemble the SimResult from the kernel's outputs (model.md §8.2-8.5)."""
+        """Assemble the SimResult from the kernel's outputs (docs/model.md §9)."""
         status = Status(int(info[I.I_STATUS]))
         t_stop = float(info[I.I_T_STOP])
         g = self.arrays.sp[SP_G]

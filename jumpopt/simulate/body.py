@@ -1,7 +1,7 @@
 """The parts of every CE kernel's rhs that do not depend on the CE model.
 
 Muscle geometry from the skeleton state, activation, and the skeleton's response to the SEE forces
-(joint moments, heel contact, segment accelerations, COM and toe reaction); model.md §2-§6.
+(joint moments, heel contact, segment accelerations, COM and toe reaction); docs/model.md §2-§6.
 """
 import numpy as np
 from numba import njit
@@ -23,7 +23,7 @@ def muscle_geometry(y, mp):
 
 @njit(cache=True)
 def mtc_springs(lmtc, lce, mp, ip, m):
-    """(F_SE, k_SE, F_PE, k_PE) of muscle m at CE length lce (N, N/m); the PEE terms are 0 when it is off, §4.1-4.2."""
+    """(F_SE, k_SE, F_PE, k_PE) of muscle m at CE length lce (N, N/m); the PEE terms are 0 when it is off, docs/model.md §4."""
     lse = lmtc - lce
     fse = spring_force(lse, mp[m, P.MP_LSE0], mp[m, P.MP_KSE])
     kse = spring_stiffness(lse, mp[m, P.MP_LSE0], mp[m, P.MP_KSE])
@@ -35,7 +35,7 @@ def mtc_springs(lmtc, lce, mp, ip, m):
 
 @njit(cache=True)
 def active_state(y, lcerel, mp, ip, w):
-    """q per muscle from gamma (Lemaire §5.2 or Hatze §5.1, which needs lcerel); stored in w."""
+    """q per muscle from gamma (Lemaire docs/model.md §5 or Hatze docs/model.md §5, which needs lcerel); stored in w."""
     q = np.empty(6)
     for m in range(6):
         gamma = y[Y_GAMMA + m]
@@ -62,7 +62,7 @@ def activation_rates(y, stim, mp, ip, dy, w):
 
 @njit(cache=True)
 def skeleton_rates(y, fse, r, lmtc, sp, ip, dy, w):
-    """dphi/dt, dphid/dt into dy from the SEE forces; moments, COM and toe reaction into w (§2.4, §3.2)."""
+    """dphi/dt, dphid/dt into dy from the SEE forces; moments, COM and toe reaction into w (docs/model.md §2, §3)."""
     phi = y[Y_PHI:Y_PHI + 4]
     phid = y[Y_PHID:Y_PHID + 4]
     c = np.cos(phi)

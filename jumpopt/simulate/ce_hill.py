@@ -1,7 +1,7 @@
-"""The Hill-type CE kernel: one rhs for the whole jump (model.md §4).
+"""The Hill-type CE kernel: one rhs for the whole jump (docs/model.md §4).
 
 CE state: lcerel per muscle. F_CE = max(F_SE - F_PE, 0) (SEE and CE in series, PEE parallel to the CE);
-the F-v relation is inverted for vcerel (§4.4 / §4.5). No internal state between steps (z is empty).
+the F-v relation is inverted for vcerel (docs/model.md §4). No internal state between steps (z is empty).
 """
 import numpy as np
 from numba import njit

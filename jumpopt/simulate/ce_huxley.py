@@ -1,7 +1,7 @@
 """The reference Huxley-type CE kernel: bins moving with the filaments, everything integrated together.
 
 Model: the two-state Huxley CE of Lemaire et al. (2016) as used by van Soest, Casius & Lemaire
-(2019), crossbridge.md Part A. Each muscle carries the quasi-state lce (m), the integral of the
+(2019), docs/model.md §11. Each muscle carries the quasi-state lce (m), the integral of the
 detachment flux, and n_i for bins at fixed offsets x0_i (units of h) that move with the filaments:
 x_i = x0_i + sf (lcerel - lcerel0) (A.2, Lagrangian form), so dn_i/dt = a f(x_i) - (f + g) n_i with
 a = q f_L(lcerel) (A.4). F_CE = k_f sum x_i n_i with k_f = Fmax / sum x0_i n_iso(x0_i) (A.5). The

@@ -1,6 +1,6 @@
-"""The distribution-moment (DM) Huxley CE kernel: three moments per muscle, Gaussian closure (docs/huxley_dm.md).
+"""The distribution-moment (DM) Huxley CE kernel: three moments per muscle, Gaussian closure (docs/model.md §11.3).
 
-Model: the two-state Huxley CE of crossbridge.md Part A (the same rates, a = q f_L, springs and outputs as
+Model: the two-state Huxley CE of docs/model.md §11 (the same rates, a = q f_L, springs and outputs as
 ce_huxley) reduced to the moments Q_l = int x^l n dx (l = 0, 1, 2; x in h) with the Gaussian closure of
 Zahalak (1981, Math Biosci 55:89); physics in jumpopt.model.moments. With u = sf lce'/lce_opt (h/s, u > 0
 lengthening) the moment equations are
@@ -19,7 +19,7 @@ Q0 as the stiffness and a drift correction of rate beta = huxley.dm_balance_rate
 
 so that d/dt (F_SE - F_CE - F_PE) = -beta (F_SE - F_CE - F_PE) (Baumgarte; beta = 0 is the bare A.6 form).
 Without it the drift force of a CE whose springs are both slack pins the CE at the root of f_L (a sliding
-mode the explicit integrator cannot pass; docs/huxley_dm.md). Force-free rule of ce_huxley: denominator 0
+mode the explicit integrator cannot pass; docs/model.md §11.3). Force-free rule of ce_huxley: denominator 0
 gives lce' = L_MTC'. Outputs as ce_huxley: detach_<m> =
 int g n dx / int x n_iso dx with the true isometric moment as the normaliser (the continuum limit of
 ce_huxley's sum g n / sum x0 n_iso), balance_<m> = F_SE - F_CE - F_PE, and detach_total in summarize.
@@ -134,7 +134,7 @@ def stable_step(dm, q_iso, margin=2.8):
     """Largest adaptive step [s]: margin / |lambda_max| of the isometric moment Jacobian (DOPRI5 boundary ~3.3).
 
     Without the cap the controller grows h at rest until round-off in the fast shape modes (|lambda| ~ 1e3 s^-1)
-    is amplified, a cycle of rejections that moves the isometric state by ~2e-8 per second (docs/huxley_dm.md).
+    is amplified, a cycle of rejections that moves the isometric state by ~2e-8 per second (docs/model.md §11.3).
     """
     jac = np.empty((3, 3))
     for j in range(3):

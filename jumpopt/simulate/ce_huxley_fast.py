@@ -1,7 +1,7 @@
 """The fast Huxley-type CE kernel: a moving window of bins, exact exponential updates, algebraic lce.
 
-Same model as `ce_huxley` (crossbridge.md Part A; Lemaire et al. 2016; van Soest et al. 2019), other
-numerics (crossbridge.md Part D):
+Same model as `ce_huxley` (docs/model.md §11; Lemaire et al. 2016; van Soest et al. 2019), other
+numerics (docs/model.md §11.2):
 - bins at material coordinates xi_k = k dx that move with the filaments, x_k = xi_k + S(lce) with
   S = sf (lce - lce_init)/lce_opt (D.1); only a window of them is stored: bins enter with n = 0 and
   leave when outside the support of f and below `fast_drop` times the largest n, the dropped sum n

@@ -3,14 +3,14 @@
 Contract (both): integrate y' = rhs(t, y, z, stim) from t = 0 until take-off, a guard or t_max;
 after every *accepted* step call advance(t0, y0, t1, y1, z, z_new) and only then commit z_new, so a
 CE model's exact between-step update is never applied for a rejected trial step. Never raise: every
-stop is a status code (layout.ST_*). STIM is bang-bang (model.md §6); the CE model never sees switch
+stop is a status code (layout.ST_*). STIM is bang-bang (docs/model.md §6); the CE model never sees switch
 times, only the stim vector of the stage.
 
-Heun (model.md §8.1): improved Euler on the grid t_n = n/N (N = 1/dt when that is an integer, so
+Heun (docs/model.md §8): improved Euler on the grid t_n = n/N (N = 1/dt when that is an integer, so
 decimal switch times are hit exactly). switch_mode 0 = "stage": STIM at each stage time with t > T
 (the C-code lineage; first order in switch timing); 1 = "breakpoint": the grid also holds every
 switch time and all stages of a step use the value at the step's start, the right-hand limit
-(second order). Take-off: linear interpolation of F_y and of the state over the step (§8.2).
+(second order). Take-off: linear interpolation of F_y and of the state over the step (docs/model.md §9).
 
 Dormand-Prince 5(4) (Dormand & Prince 1980; dense output of Hairer, Norsett & Wanner, Solving ODEs I,
 §II.6): error per step controlled in the RMS norm with scale atol + rtol max(|y0|, |y1|); steps never
@@ -43,7 +43,7 @@ INTEGRATOR_SIG = types.int64(RHS_TYPE, ADVANCE_TYPE, V, V, V, V, V, M2, V, IV, V
 
 @njit(cache=True)
 def stims_stage(t, t_switch, stim0, out):
-    """STIM at stage time t: 1 where t > T, else stim0 (model.md §6)."""
+    """STIM at stage time t: 1 where t > T, else stim0 (docs/model.md §6)."""
     for m in range(t_switch.size):
         out[m] = 1.0 if t > t_switch[m] else stim0[m]
 

@@ -12,7 +12,7 @@ from . import layout as L
 
 
 class Status(enum.IntEnum):
-    """Why a simulation stopped; anything but OK is a failure (model.md §8.2)."""
+    """Why a simulation stopped; anything but OK is a failure (docs/model.md §9)."""
 
     OK = L.ST_OK                       # took off
     T_MAX = L.ST_T_MAX                 # no take-off before t_max
@@ -33,11 +33,11 @@ SCALAR_FIELDS = ("height", "height_above_standing", "takeoff_time", "pushoff_fro
 
 @dataclass(frozen=True)
 class SimResult:
-    """One simulated push-off. SI units; `height` is never NaN (failures: COM height at the stop, §8.2).
+    """One simulated push-off. SI units; `height` is never NaN (failures: COM height at the stop, docs/model.md §9).
 
     takeoff_time is the take-off time for status OK and the stop time otherwise; pushoff_from_switch =
     stop - max(0, min T); pushoff_from_motion = stop - onset of upward COM motion (0 without onset);
-    ce_work is the CE work per muscle (J) from t = 0 to the stop (model.md §8.5).
+    ce_work is the CE work per muscle (J) from t = 0 to the stop (docs/model.md §9).
     """
 
     height: float
