@@ -246,6 +246,7 @@ class RunConfig:
     chunksize: int = 0                # simulations per task; 0: about 4 tasks per worker and generation
     retries: int = 3                  # resubmissions of a generation's lost tasks after a worker dies
     progress: bool = True             # tqdm progress bar on stderr
+    memory_limit_gb: float | None = None  # GiB the config may need (jumpopt.memory); None: half the machine's
 
     def validate(self, p: str) -> None:
         """Check the name, the executor and the counts."""
@@ -258,6 +259,8 @@ class RunConfig:
         _positive(f"{p}.connect_timeout", self.connect_timeout)
         _integer(f"{p}.chunksize", self.chunksize, 0)
         _integer(f"{p}.retries", self.retries, 0)
+        if self.memory_limit_gb is not None:
+            _positive(f"{p}.memory_limit_gb", self.memory_limit_gb)
         if self.scheduler and self.executor != "dask":
             raise ConfigError(f"{p}.scheduler: only used with run.executor = 'dask', not {self.executor!r}")
 
@@ -285,6 +288,8 @@ class Config:
             if dataclasses.is_dataclass(value):
                 value.validate(f.name)
         parameter_set_path(self)  # raises when the set is unknown or missing
+        from .memory import check  # late import, like the GA's choices: memory.py reads these sections
+        check(self)               # before anything is allocated: the memory the sizes imply
 
 
 # ---------------------------------------------------------------------------------------------

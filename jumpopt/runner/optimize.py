@@ -22,8 +22,9 @@ from ..config import MUSCLES, Config, config_hash, load_config
 from ..errors import RunDirError
 from ..ga import ControllerState, GeneticAlgorithm, genome_keys, run as run_ga
 from .evaluator import RESULT_FIELDS, Evaluator
+from .. import memory
 from . import provenance
-from .executors import Pool, pool_from_config
+from .executors import Pool, cpu_count, pool_from_config
 from .rundir import (CHECKPOINT_VERSION, EVALUATION_COLUMNS, GENERATION_COLUMNS, GENERATION_TIMING_COLUMNS,
                      SWITCH_COLUMNS, TIMING_COLUMNS, BackgroundWriter, RunDir)
 
@@ -217,6 +218,9 @@ def optimize(config, *, executor=None, resume: bool = False, evaluator=None, pro
         provenance.check_resume(rd.path, state.generations if state is not None else 0, allow_code_change, code_now)
     resumed_from = state.generations if state is not None else (0 if resume else None)
     evaluator = evaluator if evaluator is not None else Evaluator(config)
+    if executor is None or isinstance(executor, str):   # the pool this call starts: one simulator per worker
+        kind = executor or config.run.executor
+        memory.check(config, 1 if kind == "serial" else (config.run.workers or cpu_count()) + 1)
     pool, owned = _open_pool(executor, evaluator, config)     # may fail: then nothing was written
     writer = None
     try:
