@@ -91,6 +91,7 @@ def cmd_simulate(args) -> int:
 def cmd_fit_fv(args) -> int:
     """jumpopt fit-fv: fit f1, g2, g3 of the Huxley CE to the Hill force-velocity curve."""
     import numpy as np
+
     from .crossbridge import fit_rates, plot_fv
     _load(args.config, args.set)  # validates the config; the Hill target uses its defaults (docs/model.md §11.4 (A.11))
     if args.plot:
@@ -143,7 +144,8 @@ def _print_optimize_summary(summary: dict) -> None:
     print(f"stopped       {summary['stop_reason']} after {summary['generations']} generations, "
           f"{summary['simulations']} simulations ({summary['cache_hits']} cache hits)")
     if best:
-        print(f"best height   {best['height']:.6f} m  ({best['status']}, found in generation {best['found_in_generation']})")
+        print(f"best height   {best['height']:.6f} m  ({best['status']}, "
+              f"found in generation {best['found_in_generation']})")
         print("switch times  " + "  ".join(f"{m} {best['switch_times'][m]:.4f}" for m in MUSCLES) + "  s")
         print(f"take-off      {best['takeoff_time']:.6f} s  (push-off {best['pushoff_from_switch']:.4f} s from the "
               f"first switch, {best['pushoff_from_motion']:.4f} s from motion onset)")
@@ -191,6 +193,7 @@ def cmd_optimize(args) -> int:
 def cmd_study(args) -> int:
     """jumpopt study convergence|accuracy: the cross-bridge solver studies (table + figure)."""
     import pandas as pd
+
     from . import studies
     require("matplotlib", f"study {args.study}")   # its figure; checked before the study runs
     out_dir = Path(args.out)

@@ -47,7 +47,7 @@ class ModelConfig:
     heel_damping: float = 0.0         # N m s/rad, acts only while the heel spring is compressed
     gravity: float = 9.81             # m/s^2
     muscle_forces: bool = True        # False removes all muscle moments (passive-fall tests)
-    com_distance: tuple[float, ...] | None = None  # m, [d1..d4] COM from distal joint; None: the set's (docs/model.md §1)
+    com_distance: tuple[float, ...] | None = None  # m, COM distances d1..d4; None: the set's (docs/model.md §1)
 
     def validate(self, p: str) -> None:
         """Check choices and ranges."""
@@ -432,7 +432,9 @@ def _toml_value(value) -> str:
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, float):
-        return repr(value) if math.isfinite(value) else ("nan" if math.isnan(value) else ("inf" if value > 0 else "-inf"))
+        if math.isfinite(value):
+            return repr(value)
+        return "nan" if math.isnan(value) else ("inf" if value > 0 else "-inf")
     if isinstance(value, (int,)):
         return str(value)
     if isinstance(value, str):

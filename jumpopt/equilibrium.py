@@ -37,7 +37,7 @@ class InitialState(NamedTuple):
 
 
 def required_moments(phi, sp) -> np.ndarray:
-    """Static joint moments (toe, ankle, knee, hip) the muscles must supply: g sum_{i>=j} m_i (x_i - x_j), docs/model.md §3."""
+    """Static moments (toe, ankle, knee, hip) the muscles supply: g sum_{i>=j} m_i (x_i - x_j); docs/model.md §3."""
     l, d, m, _, g = P.skeleton_arrays(sp)
     r = segment_com(np.asarray(phi, float), chain_coefficients(l, d))
     joint_x = np.concatenate([[0.0], np.cumsum(l[:3] * np.cos(phi[:3]))])
@@ -45,7 +45,7 @@ def required_moments(phi, sp) -> np.ndarray:
 
 
 def com_over_toe_phi1(phi, sp) -> float:
-    """phi_1 (rad) that puts the whole-body COM exactly above the toe, the other angles fixed (docs/model.md §7 option)."""
+    """phi_1 (rad) that puts the whole-body COM exactly above the toe, other angles fixed (docs/model.md §7 option)."""
     l, d, m, _, _ = P.skeleton_arrays(sp)
     a = chain_coefficients(l, d)
 
@@ -57,7 +57,7 @@ def com_over_toe_phi1(phi, sp) -> float:
 
 
 def equilibrium_state(config: Config, arrays: P.ModelArrays) -> InitialState:
-    """Static equilibrium by the 2019 rule (docs/model.md §7), at the configured or the parameter set's squat posture."""
+    """Static equilibrium by the 2019 rule (docs/model.md §7) at the configured or the parameter set's squat posture."""
     sp, mp, ip = arrays.sp, arrays.mp, arrays.ip
     ic = config.initial_state
     phi = np.array(ic.phi if ic.phi is not None else arrays.squat_phi, float)

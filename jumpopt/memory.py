@@ -102,4 +102,5 @@ def check(config, processes: int = 1) -> None:
     where = f" on {processes} worker processes" if processes > 1 else ""
     source = "half of this machine's memory" if config.run.memory_limit_gb is None else "run.memory_limit_gb"
     raise ConfigError(f"{fields}: needs about {total / GIB:.3g} GiB{where} ({what}: {largest / GIB:.3g} GiB), "
-                      f"above the memory limit of {limit / GIB:.3g} GiB ({source}; set run.memory_limit_gb to change it)")
+                      f"above the memory limit of {limit / GIB:.3g} GiB ({source}; "
+                      "set run.memory_limit_gb to change it)")

@@ -1,8 +1,8 @@
 """An independent plain-NumPy implementation of the squat-jump push-off, integrated with SciPy.
 
 This is the reference against which the jumpopt integrators are tested. It is written directly from
-`docs/model.md` (docs/model.md §2 skeleton in the 4x4 mass-matrix form, docs/model.md §3 MTC geometry, docs/model.md §4 SEE/PEE/CE,
-docs/model.md §5 activation, docs/model.md §6 stimulation, docs/model.md §2 heel contact, docs/model.md §9 take-off, guards and height) and does NOT
+`docs/model.md` (§2 skeleton in the 4x4 mass-matrix form and heel contact, §3 MTC geometry, §4 SEE/PEE/CE,
+§5 activation, §6 stimulation, §9 take-off, guards and height) and does NOT
 import any of jumpopt's physics (jumpopt.model.*, jumpopt.simulate.*). From jumpopt it takes only the
 config (model flags, activation constants, integrator guards), the raw parameter-set tables and -- in
 `initial_state` -- the equilibrium start, which is tested elsewhere.

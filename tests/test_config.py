@@ -1,8 +1,16 @@
 """The config schema: strict loading with one-line errors, overrides, the resolved copy and its hash."""
 import pytest
 
-from jumpopt.config import (config_hash, from_dict, load_config, loads_resolved, parse_value, resolved_toml,
-                            to_dict, with_overrides)
+from jumpopt.config import (
+    config_hash,
+    from_dict,
+    load_config,
+    loads_resolved,
+    parse_value,
+    resolved_toml,
+    to_dict,
+    with_overrides,
+)
 from jumpopt.errors import ConfigError
 
 from conftest import CONFIGS

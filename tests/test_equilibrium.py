@@ -7,8 +7,7 @@ from jumpopt.equilibrium import equilibrium_state, required_moments
 from jumpopt.model import params as P
 from jumpopt.model.geometry import mtc_length
 from jumpopt.model.skeleton import chain_coefficients, com_state
-from jumpopt.simulate import Simulator
-from jumpopt.simulate import layout as L
+from jumpopt.simulate import Simulator, layout as L
 
 EXPLICIT_KEYS = ("phi", "phid", "lcerel", "gamma", "stim0")
 

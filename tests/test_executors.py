@@ -8,8 +8,7 @@ import time
 
 import pytest
 
-from jumpopt.runner import (DaskPool, Evaluator, ExecutorError, Pool, ProcessPool, SerialExecutor, SerialPool,
-                            optimize)
+from jumpopt.runner import DaskPool, ExecutorError, Pool, ProcessPool, SerialExecutor, SerialPool, optimize
 from jumpopt.runner.rundir import RunDir
 
 from runner_helpers import AlwaysDie, DieOnce, Slow, assert_same_run, tiny_config

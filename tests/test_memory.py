@@ -23,8 +23,8 @@ def refused(base, field, big, small, limit_gb, named=None, **extra):
     cfg = with_overrides(load_config(CONFIGS / base), {"run.memory_limit_gb": limit_gb, **extra,
                                                       field: small})
     assert memory.estimate(cfg) <= limit_gb * memory.GIB
-    with pytest.raises(ConfigError, match=rf"^{named or field}\S*: needs about [0-9.e+]+ GiB .* above the memory limit of "
-                                          rf"{limit_gb:.3g} GiB \(run.memory_limit_gb") as e:
+    with pytest.raises(ConfigError, match=rf"^{named or field}\S*: needs about [0-9.e+]+ GiB .* above the memory "
+                                          rf"limit of {limit_gb:.3g} GiB \(run.memory_limit_gb") as e:
         with_overrides(load_config(CONFIGS / base), over)
     assert "\n" not in str(e.value)
 

@@ -11,8 +11,7 @@ import scipy
 
 from jumpopt.analysis import load_run
 from jumpopt.errors import RunDirError
-from jumpopt.runner import optimize
-from jumpopt.runner import provenance
+from jumpopt.runner import optimize, provenance
 
 from runner_helpers import ROOT, snapshot, tiny_config, tiny_toml
 
@@ -24,7 +23,7 @@ def _git(*args):
 
 
 def test_run_records_the_code_that_made_it(tmp_path):
-    """provenance.json: the installed version, git commit and dirty state, python/numpy/numba/scipy; load_run returns it."""
+    """provenance.json: installed version, git commit and dirty state, python/numpy/numba/scipy; load_run has it."""
     optimize(tiny_config(tmp_path, "p", ga__max_generations=1))
     prov = json.loads((tmp_path / "p" / "provenance.json").read_text())
     assert prov["jumpopt_version"] == importlib.metadata.version("jumpopt")

@@ -11,8 +11,15 @@ from jumpopt.config import MUSCLES, config_hash, loads_resolved, with_overrides
 from jumpopt.errors import RunDirError
 from jumpopt.ga import GeneticAlgorithm, genome_from_hex, genome_keys
 from jumpopt.io import read_parquet
-from jumpopt.runner import (EVALUATION_COLUMNS, GENERATION_COLUMNS, GENERATION_TIMING_COLUMNS, TIMING_COLUMNS,
-                            Evaluator, make_ga, optimize)
+from jumpopt.runner import (
+    EVALUATION_COLUMNS,
+    GENERATION_COLUMNS,
+    GENERATION_TIMING_COLUMNS,
+    TIMING_COLUMNS,
+    Evaluator,
+    make_ga,
+    optimize,
+)
 from jumpopt.runner.evaluator import _SIMULATORS
 
 from runner_helpers import snapshot, tiny_config
@@ -54,7 +61,8 @@ def test_layout_and_columns(tiny_run):
     assert names == {"config.toml", "config_hash", "evaluations", "generations.parquet", "checkpoint.json",
                      "best.json", "best_trajectory.parquet", "provenance.json"}
     assert (path / "config_hash").read_text().strip() == config_hash(config) == summary["config_hash"]
-    assert config_hash(loads_resolved((path / "config.toml").read_text(), base_dir=config.base_dir)) == config_hash(config)
+    resolved = loads_resolved((path / "config.toml").read_text(), base_dir=config.base_dir)
+    assert config_hash(resolved) == config_hash(config)
     files = sorted((path / "evaluations").iterdir())
     assert [f.name for f in files] == [f"gen_{g:05d}.parquet" for g in range(6)]
     ev, gen = jumpopt.load_run(path)

@@ -9,7 +9,7 @@ from jumpopt.simulate import layout as L
 
 
 def test_mass_matrix_form_matches_newton_euler(hill_config):
-    """phidd and the toe reaction of docs/model.md §2 agree with the explicit 12x12 solve of docs/model.md §2 to 1e-9 on 100 random states."""
+    """phidd and the toe reaction (docs/model.md §2) agree with the explicit 12x12 solve to 1e-9 on 100 random states."""
     arr = P.build_model_arrays(hill_config)
     l, d, m, inertia, g = P.skeleton_arrays(arr.sp)
     K = arr.sp[P.SP_K:P.SP_K + 16].reshape(4, 4)

@@ -38,7 +38,7 @@ def hatze_dgamma(stim, gamma, rm, c):
 
 @njit(cache=True)
 def hatze_rho(lcerel, getal, rldak, ints):
-    """Length-dependent Ca sensitivity rho = getal (rldak^ints - 1)/((rldak/lcerel)^ints - 1) (l/mol), docs/model.md §5."""
+    """Ca sensitivity rho = getal (rldak^ints - 1)/((rldak/lcerel)^ints - 1) (l/mol), docs/model.md §5."""
     return getal * (rldak ** ints - 1.0) / ((rldak / lcerel) ** ints - 1.0)
 
 

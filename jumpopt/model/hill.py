@@ -17,7 +17,7 @@ FV_1993 = 1
 
 @njit(cache=True)
 def force_length(lcerel, width, form, floor):
-    """f_L = max(1 - ((l - 1)/w)^p, floor) with p = 4 (quartic, Lemaire 2016) or 2 (parabolic, 1993), docs/model.md §4."""
+    """f_L = max(1 - ((l - 1)/w)^p, floor), p = 4 (quartic, Lemaire 2016) or 2 (parabolic, 1993); docs/model.md §4."""
     z = (lcerel - 1.0) / width
     fl = 1.0 - z ** 4 if form == FL_QUARTIC else 1.0 - z * z
     return max(fl, floor)
@@ -25,7 +25,7 @@ def force_length(lcerel, width, form, floor):
 
 @njit(cache=True)
 def hill_velocity(fcerel, q, fl, lcerel, arel, brel, slopfac, fasympt, sloplin, form):
-    """CE velocity vcerel (lce_opt/s) from relative CE force, q and f_L, docs/model.md §4 (form 1993) / docs/model.md §4 (form 2019).
+    """CE velocity vcerel (lce_opt/s) from relative CE force, q and f_L, docs/model.md §4 (forms 1993 and 2019).
 
     x = fcerel/q is compared with f_L. 1993: vfact = min(1, q/0.3), a' = arel (l <= 1) or arel f_L;
     2019: vfact = 1, a' = arel f_L everywhere, so the curve depends on x/f_L only.

@@ -158,7 +158,7 @@ def _raw_moments(m0, m1, m2, m3, m4, p, s):
 
 @numba.njit(cache=True)
 def truncated_moments(alpha, beta, p, sigma):
-    """J_k = int_alpha^beta x^k N(x; p, sigma^2) dx, k = 0..4 [h^k] (Zahalak 1981 appendix A; docs/model.md §11.3 (B.6)).
+    """J_k = int_alpha^beta x^k N(x; p, sigma^2) dx, k = 0..4 [h^k] (Zahalak 1981 app. A; docs/model.md §11.3, B.6).
 
     alpha = -inf and beta = +inf are allowed; sigma > 0. loss_moments does the same with shared breakpoints.
     """
@@ -271,7 +271,7 @@ def full_rates(q, a, u, s, f1, g1, g2, g3, eps, tab, nq, out):
 
 @numba.njit(cache=True)
 def shape_rates(lq0, p, lvar, a, s0, s1, s2, f1, g1, g2, g3, eps, tab, nq):
-    """Kinetic rates of the shape state z = (ln Q0, p, ln sigma^2), K1 = a S1 - Phi1 and int g n dx (docs/model.md §11.3).
+    """Kinetic rates of the shape state z = (ln Q0, p, ln sigma^2), K1 = a S1 - Phi1, int g n dx (docs/model.md §11.3).
 
     The moment equations (Zahalak 1981) in the scale-free variables Q0 = e^z0, p = Q1/Q0, sigma^2 = Q2/Q0 - p^2,
     with r = a/Q0 [s^-1] and E_l = E[x^l (f + g)] over N(p, sigma^2):

@@ -130,7 +130,7 @@ def com_state(phi, phid, a, m):
 
 @njit(cache=True)
 def heel_moment(phi1, phid1, heel_angle, stiffness, damping):
-    """Heel-floor contact moment on the feet (N m): -k (phi1 - heel_angle) - c phid1 while phi1 > heel_angle, docs/model.md §2."""
+    """Heel-floor moment on the feet (N m): -k (phi1 - heel_angle) - c phid1 while phi1 > heel_angle; docs/model.md §2."""
     pen = phi1 - heel_angle
     if pen <= 0.0:
         return 0.0
@@ -148,7 +148,7 @@ def mechanical_energy(phi, phid, a, m, inertia, g, heel_angle=np.inf, heel_stiff
 
 
 def newton_euler(phi, phid, joint_moments, l, d, m, inertia, g):
-    """Explicit 12x12 Newton-Euler solve, docs/model.md §2: returns (phidd, F) with F[i] the force on segment i at its distal joint.
+    """Explicit 12x12 Newton-Euler solve (docs/model.md §2): (phidd, F), F[i] the force on segment i at its distal joint.
 
     Unknowns F_1x, F_1y, ..., F_4x, F_4y, phidd_1..4; the toe is fixed. A test oracle, numpy.
     """

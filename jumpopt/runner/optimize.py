@@ -18,15 +18,23 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from .. import memory
 from ..config import MUSCLES, Config, config_hash, load_config
 from ..errors import RunDirError
 from ..ga import ControllerState, GeneticAlgorithm, genome_keys, run as run_ga
-from .evaluator import RESULT_FIELDS, Evaluator
-from .. import memory
 from . import provenance
+from .evaluator import RESULT_FIELDS, Evaluator
 from .executors import Pool, cpu_count, pool_from_config
-from .rundir import (CHECKPOINT_VERSION, EVALUATION_COLUMNS, GENERATION_COLUMNS, GENERATION_TIMING_COLUMNS,
-                     SWITCH_COLUMNS, TIMING_COLUMNS, BackgroundWriter, RunDir)
+from .rundir import (
+    CHECKPOINT_VERSION,
+    EVALUATION_COLUMNS,
+    GENERATION_COLUMNS,
+    GENERATION_TIMING_COLUMNS,
+    SWITCH_COLUMNS,
+    TIMING_COLUMNS,
+    BackgroundWriter,
+    RunDir,
+)
 
 DIAGNOSTICS = tuple(f for f in RESULT_FIELDS if f != "fitness")
 

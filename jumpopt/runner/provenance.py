@@ -109,7 +109,7 @@ def check_resume(run_dir, generation: int, allow: bool = False, now: dict | None
         raise RunDirError(f"{run_dir}: the run was made by other code ({diff}); "
                           f"add --allow-code-change to resume it anyway")
     change = dict(now, resumed_at_generation=int(generation),
-                  time=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"))
+                  time=datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"))
     prov = dict(prov or {}, code_changes=[*(prov or {}).get("code_changes", []), change])
     write_json_atomic(Path(run_dir) / FILE, prov)
     log.warning("jumpopt: resuming %s at generation %d with other code (%s); logged in %s",

@@ -23,7 +23,7 @@ def muscle_geometry(y, mp):
 
 @njit(cache=True)
 def mtc_springs(lmtc, lce, mp, ip, m):
-    """(F_SE, k_SE, F_PE, k_PE) of muscle m at CE length lce (N, N/m); the PEE terms are 0 when it is off, docs/model.md §4."""
+    """(F_SE, k_SE, F_PE, k_PE) of muscle m at CE length lce (N, N/m); PEE terms 0 when it is off; docs/model.md §4."""
     lse = lmtc - lce
     fse = spring_force(lse, mp[m, P.MP_LSE0], mp[m, P.MP_KSE])
     kse = spring_stiffness(lse, mp[m, P.MP_LSE0], mp[m, P.MP_KSE])
