@@ -8,14 +8,18 @@ CE models add their own `cp` (float64) array. All values are SI (m, kg, s, N, ra
 """
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
-from ..config import MUSCLES, Config, load_parameter_set
 from . import hill
+from .muscles import MUSCLES
+from .parameter_sets import load_parameter_set
 from .skeleton import chain_coefficients, inertia_coefficients
 from .tendon import pee_coefficient, see_coefficient
+
+if TYPE_CHECKING:
+    from ..config import Config
 
 # skeleton / global vector sp
 SP_L, SP_D, SP_M, SP_I = 0, 4, 8, 12          # 4 values each: length, COM from distal, mass, inertia
@@ -46,7 +50,7 @@ class ModelArrays(NamedTuple):
     sp: np.ndarray
     mp: np.ndarray
     ip: np.ndarray
-    standing_height: float     # m, COM height upright with the heel down (model.md §8.4)
+    standing_height: float     # m, COM height upright with the heel down (docs/model.md §9)
     squat_phi: np.ndarray      # rad, the parameter set's squat posture
 
 
@@ -58,7 +62,7 @@ def build_model_arrays(config: Config) -> ModelArrays:
 
     sp = np.zeros(NSP)
     sp[SP_L:SP_L + 4] = seg["length"]
-    sp[SP_D:SP_D + 4] = seg["com_from_distal"]
+    sp[SP_D:SP_D + 4] = seg["com_from_distal"] if mc.com_distance is None else mc.com_distance
     sp[SP_M:SP_M + 4] = seg["mass"]
     sp[SP_I:SP_I + 4] = seg["inertia"]
     sp[SP_G] = mc.gravity
@@ -123,7 +127,7 @@ def skeleton_arrays(sp):
 
 
 def standing_com_height(sp) -> float:
-    """COM height upright with the heel down: phi_1 = heel angle, phi_2..4 = pi/2 (model.md §8.4)."""
+    """COM height upright with the heel down: phi_1 = heel angle, phi_2..4 = pi/2 (docs/model.md §9)."""
     from .skeleton import chain_coefficients, com_state
     l, d, m, _, _ = skeleton_arrays(sp)
     phi = np.array([sp[SP_HEEL_ANGLE], np.pi / 2, np.pi / 2, np.pi / 2])

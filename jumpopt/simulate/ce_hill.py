@@ -1,8 +1,8 @@
-"""The Hill-type CE (model.md §4): per-muscle functions, and the jump kernel composed from them (§10).
+"""The Hill-type CE (docs/model.md §4): per-muscle functions, and the jump kernel composed from them (docs/model.md §10).
 
 CE state: lcerel per muscle. F_CE = max(F_SE - F_PE, 0) (SEE and CE in series, PEE parallel to the CE);
-the F-v relation is inverted for vcerel (§4.4 / §4.5). No internal state between steps (z is empty).
-Per-muscle seam (§10, §13.7): `muscle_lcerel` and `muscle_rhs` take muscle m's MTC length, velocity and
+the F-v relation is inverted for vcerel (docs/model.md §4). No internal state between steps (z is empty).
+Per-muscle seam (docs/model.md §10, §13.7): `muscle_lcerel` and `muscle_rhs` take muscle m's MTC length, velocity and
 active state and return its SEE force; the jump's `rhs` and the fibre task compose them.
 """
 import numpy as np

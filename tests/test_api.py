@@ -1,0 +1,77 @@
+"""The public API: `jumpopt` exports what a user needs, lazily (importing it compiles nothing)."""
+import subprocess
+import sys
+
+import pytest
+
+import jumpopt
+
+from conftest import CONFIGS
+
+REQUIRED = ("simulate", "Simulator", "load_config", "optimize", "load_run", "Status", "ConfigError",
+            "GeneticAlgorithm", "Evaluator")
+
+
+def fresh(code: str) -> str:
+    """stdout of code run in a fresh interpreter."""
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    return p.stdout.strip()
+
+
+def test_all_lists_the_api_and_every_name_resolves():
+    """Every required name is in __all__ and is the object of the module that defines it."""
+    from jumpopt.analysis.runs import load_run
+    from jumpopt.errors import ConfigError
+    from jumpopt.ga.algorithm import GeneticAlgorithm
+    from jumpopt.runner.evaluator import Evaluator
+    from jumpopt.runner.optimize import optimize
+    from jumpopt.simulate import Simulator, simulate
+    from jumpopt.simulate.result import Status
+    assert set(REQUIRED) <= set(jumpopt.__all__)
+    for name in jumpopt.__all__:
+        assert getattr(jumpopt, name) is not None
+    assert (jumpopt.simulate, jumpopt.Simulator, jumpopt.Status, jumpopt.optimize, jumpopt.load_run,
+            jumpopt.ConfigError, jumpopt.GeneticAlgorithm, jumpopt.Evaluator) == (
+        simulate, Simulator, Status, optimize, load_run, ConfigError, GeneticAlgorithm, Evaluator)
+    assert not [n for n in jumpopt.__all__ if n not in REQUIRED and n.startswith("_") and n != "__version__"]
+    with pytest.raises(AttributeError, match="no attribute 'nonsense'"):
+        jumpopt.nonsense
+
+
+def test_import_jumpopt_compiles_nothing():
+    """In a fresh interpreter `import jumpopt` imports neither numba nor any jumpopt submodule."""
+    out = fresh("import sys, jumpopt; print(sorted(m for m in sys.modules if m.split('.')[0] in "
+                "('numba', 'jumpopt', 'pandas', 'scipy')))")
+    assert out == "['jumpopt']"
+
+
+def test_public_names_work_from_the_top_level():
+    """jumpopt.simulate(path, T) runs and returns an ok Status from the same enum jumpopt.Status."""
+    res = jumpopt.simulate(CONFIGS / "hill.toml", record=False)
+    assert res.status is jumpopt.Status.OK and 1.50 < res.height < 1.51
+
+
+def test_validating_a_config_compiles_nothing():
+    """In a fresh interpreter, after jumpopt.load_config of every shipped config, numba is not imported."""
+    configs = sorted(str(p) for p in CONFIGS.rglob("*.toml"))
+    out = fresh(f"import sys, jumpopt\nfor p in {configs!r}: jumpopt.load_config(p)\n"
+                "print('numba' in sys.modules, 'jumpopt.simulate' in sys.modules)")
+    assert out == "False False"
+
+
+def test_imports_go_one_way_model_never_imports_config():
+    """jumpopt.model (physics, muscle names, parameter sets, CE options) imports no jumpopt.config."""
+    out = fresh("import sys, jumpopt.model.params, jumpopt.model.ce_options, jumpopt.model.parameter_sets, "
+                "jumpopt.model.huxley, jumpopt.model.moments; print('jumpopt.config' in sys.modules)")
+    assert out == "False"
+
+
+def test_every_registered_ce_model_has_its_options_entry():
+    """The numba-free CE_OPTIONS (read by validation) names exactly the registry's CE models and real sections."""
+    from jumpopt.config import Config
+    from jumpopt.model.ce_options import CE_OPTIONS
+    from jumpopt.simulate.registry import CE_MODELS
+    assert set(CE_OPTIONS) == set(CE_MODELS)
+    sections = {f for f in Config.__dataclass_fields__}
+    assert all(s is None or s in sections for s in CE_OPTIONS.values())
