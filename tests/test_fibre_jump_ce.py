@@ -18,7 +18,7 @@ def test_isometric_force_is_q_fl_fmax(ce):
 
 
 def test_huxley_fast_agrees_with_the_reference_on_stretch():
-    """huxley-fast vs the Heun 1e-5 reference on the stretch protocol (short holds): 2e-3 F0 (model.md §11.2)."""
+    """huxley-fast vs the Heun 1e-5 reference on the stretch protocol (short holds): 2e-3 F0 (docs/model.md §11.2)."""
     fc = load_fibre_config(overrides=SHORT)
     runs = {}
     for ce in ("huxley", "huxley-fast"):

@@ -2,7 +2,7 @@
 
 Each jump CE module provides `muscle_lcerel`, `muscle_rhs` (and `muscle_advance` for an exact between-step
 update); the jump kernel composes them for six muscles with the skeleton, and this module composes them for one
-muscle under a prescribed MTC length (docs/model.md §10, §13.7). The muscle keeps its jump parameters (model.md
+muscle under a prescribed MTC length (docs/model.md §10, §13.7). The muscle keeps its jump parameters (docs/model.md
 §4) with its SEE stiffness times `stiff_tendon`; the drive is its active state q. Packed parameter vector `fcp`:
 a header, the 6-row muscle matrix mp, the variant switches ip, then the CE's own cp.
 """
@@ -124,7 +124,7 @@ def fast_run(tb, lb, q, fcp, z0, h_max, rec, info):
 
 @njit(cache=True)
 def huxley_run(tb, lb, q, fcp, y0, z0, dt, rec_every, rec, info):
-    """huxley (reference): Heun on its bins and lce with the pruning update after each step (model.md §11.1)."""
+    """huxley (reference): Heun on its bins and lce with the pruning update after each step (docs/model.md §11.1)."""
     m, mp, ip, cp = unpack(fcp)
     lopt, lref, fmax = fcp[FH_LOPT], fcp[FH_LREF], fcp[FH_FMAX]
     y = y0.copy()

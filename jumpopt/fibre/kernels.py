@@ -221,7 +221,7 @@ def bin_moments(n, k_lo, k_hi, x_lo, dx, s, ps):
 
 @njit(cache=True)
 def full_run(tb, lb, drive, cp, n0, x_lo, dx, x_sup, drop, seg_dt, rec_dt, state0, rec, info):
-    """The full biophysical model along the length path with the split step (model.md §13.8); steps seg_dt[k] in
+    """The full biophysical model along the length path with the split step (docs/model.md §13.8); steps seg_dt[k] in
     segment k, rows every rec_dt (and at every breakpoint)."""
     g = cp[B.BP_GAMMA]
     f, w, k11, k12, k21, k22 = cp[B.BP_F], cp[B.BP_W], cp[B.BP_K11], cp[B.BP_K12], cp[B.BP_K21], cp[B.BP_K22]

@@ -6,7 +6,7 @@ filament N_on (Campbell 2014; Simha & Ting 2023 eq. 2; §13.3), a thick filament
 dependent recruitment (Campbell 2018; §13.4), the Zahalak (1981) three-moment Gaussian closure (§13.5), and
 the series/parallel/tendon elements with the rate-form length constraint (§13.6). Units: strain x and the
 cross-bridge length L in h (the power-stroke size), time in s, forces in cross-bridge units (XB) unless the
-name says F0; Ca in uM. Parameter names and units are those of the tutorial's Part-1 set (model.md §13.1).
+name says F0; Ca in uM. Parameter names and units are those of the tutorial's Part-1 set (docs/model.md §13.1).
 """
 from __future__ import annotations
 
@@ -19,7 +19,7 @@ from numba import njit
 
 from ..errors import ConfigError
 
-# parameter vector (the tutorial's names; model.md §13.1). Order is the layout of the array `bp`.
+# parameter vector (the tutorial's names; docs/model.md §13.1). Order is the layout of the array `bp`.
 PARAM_NAMES = ("f", "w", "k11", "k12", "k21", "k22", "J1", "J2", "JF", "kon", "koff", "kcoop", "kse", "kse0",
                "kpe", "Fpe0", "Fscale", "ps", "h", "s", "kT")
 PARAM_UNITS = {"f": "1/s", "w": "h", "k11": "1/s", "k12": "1/h", "k21": "1/s", "k22": "1/h", "J1": "1/s",
@@ -78,13 +78,13 @@ def calcium(pca):
 
 @njit(cache=True)
 def attachment(x, f, w):
-    """beta(x) = f / (sqrt(2 pi) w) exp(-x^2 / (2 w^2)) (1/(s h)); its integral over x is f (model.md §13.2)."""
+    """beta(x) = f / (sqrt(2 pi) w) exp(-x^2 / (2 w^2)) (1/(s h)); its integral over x is f (docs/model.md §13.2)."""
     return f / (math.sqrt(2.0 * math.pi) * w) * math.exp(-0.5 * (x / w) ** 2)
 
 
 @njit(cache=True)
 def detachment(x, k11, k12, k21, k22):
-    """g(x) = k11 exp(-k12 x) + k21 exp(k22 x) (1/s), exponents clipped at 700 (model.md §13.2)."""
+    """g(x) = k11 exp(-k12 x) + k21 exp(k22 x) (1/s), exponents clipped at 700 (docs/model.md §13.2)."""
     return k11 * math.exp(min(-k12 * x, 700.0)) + k21 * math.exp(min(k22 * x, 700.0))
 
 
@@ -93,7 +93,7 @@ def detachment(x, k11, k12, k21, k22):
 
 @njit(cache=True)
 def overlap(L, gamma):
-    """N_overlap(L) = max(1 - (L / (0.5 gamma_L))^2, 1e-5) at the cross-bridge length L (h) (model.md §13.3)."""
+    """N_overlap(L) = max(1 - (L / (0.5 gamma_L))^2, 1e-5) at the cross-bridge length L (h) (docs/model.md §13.3)."""
     return max(1.0 - (L / (0.5 * gamma)) ** 2, OVERLAP_MIN)
 
 
@@ -105,7 +105,7 @@ def n_total(act, n_overlap):
 
 @njit(cache=True)
 def thin_rate(non, q0, ntot, ca, kon, koff, kcoop):
-    """dN_on/dt = J_on - J_off (1/s), Campbell 2014 cooperative two-state thin filament (model.md §13.3)."""
+    """dN_on/dt = J_on - J_off (1/s), Campbell 2014 cooperative two-state thin filament (docs/model.md §13.3)."""
     j_on = ca * kon * (ntot - non) * (1.0 + kcoop * non / ntot)
     j_off = koff * (non - q0) * (1.0 + kcoop * (ntot - non) / ntot)
     return j_on - j_off
@@ -113,7 +113,7 @@ def thin_rate(non, q0, ntot, ca, kon, koff, kcoop):
 
 @njit(cache=True)
 def thin_step(non, q0, ntot, ca, kon, koff, kcoop, dt):
-    """Backward-Euler N_on over dt for frozen Q0, N_tot: the root in [Q0, N_tot] of a quadratic (model.md §13.3).
+    """Backward-Euler N_on over dt for frozen Q0, N_tot: the root in [Q0, N_tot] of a quadratic (docs/model.md §13.3).
 
     dN/dt = A + B N + C N^2, so N1 - N0 = dt (A + B N1 + C N1^2). N_tot below Q0 (overlap falling under bound
     sites) is handled by the rule N_tot,eff = max(N_tot, Q0): bound sites stay on.
@@ -146,7 +146,7 @@ def thin_step(non, q0, ntot, ca, kon, koff, kcoop, dt):
 
 @njit(cache=True)
 def recruitment(fxb, ntot, k1, kF):
-    """k1' = k1 (1 + kF F_XB+ / N_tot) (1/s): the force-dependent SRX -> DRX rate (model.md §13.4)."""
+    """k1' = k1 (1 + kF F_XB+ / N_tot) (1/s): the force-dependent SRX -> DRX rate (docs/model.md §13.4)."""
     return k1 * (1.0 + kF * max(fxb, 0.0) / ntot)
 
 
@@ -160,7 +160,7 @@ def thick_rate(drx, q0, dq0, fxb, ntot, k1, k2, kF, conserving):
 
 @njit(cache=True)
 def thick_step(drx, q0, dq0, fxb, ntot, k1, k2, kF, conserving, dt):
-    """Exact DRX over dt for frozen F_XB, N_tot, Q0 and dQ0/dt (linear in DRX; model.md §13.4)."""
+    """Exact DRX over dt for frozen F_XB, N_tot, Q0 and dQ0/dt (linear in DRX; docs/model.md §13.4)."""
     k1p = recruitment(fxb, ntot, k1, kF)
     k = k1p + k2
     src = k1p * (1.0 - q0) - dq0 if conserving else k1p
@@ -181,7 +181,7 @@ def branch_loss(q0, p, var, k1, k2):
 
 @njit(cache=True)
 def dm_rates(non, q0, q1, q2, drx, f, w, k11, k12, k21, k22):
-    """Isometric moment rates (dQ0, dQ1, dQ2)/dt of the Gaussian closure (Zahalak 1981; model.md §13.5)."""
+    """Isometric moment rates (dQ0, dQ1, dQ2)/dt of the Gaussian closure (Zahalak 1981; docs/model.md §13.5)."""
     p = q1 / max(q0, Q_EPS)
     var = max(q2 / max(q0, Q_EPS) - p * p, Q_EPS)
     a0, a1, a2 = branch_loss(q0, p, var, k11, k12)
@@ -201,7 +201,7 @@ def series_force(dls, kse, kse0):
 
 @njit(cache=True)
 def series_stiffness(fxb, kse, kse0):
-    """k_S = kse (F + kse0) (XB/h) at force F, floored at 1e-12 kse kse0 (model.md §13.6)."""
+    """k_S = kse (F + kse0) (XB/h) at force F, floored at 1e-12 kse kse0 (docs/model.md §13.6)."""
     return kse * max(fxb + kse0, 1e-12 * kse0)
 
 
@@ -213,7 +213,7 @@ def passive_force(lmtc, kpe, fpe0):
 
 @njit(cache=True)
 def length_rate(vmtc, fdot_iso, q0, kS, kP, kT):
-    """dL/dt (h/s) from dF_XB/dt = dF_S/dt and dF_XB/dt + dF_P/dt = dF_T/dt (cos alpha = 1; model.md §13.6)."""
+    """dL/dt (h/s) from dF_XB/dt = dF_S/dt and dF_XB/dt + dF_P/dt = dF_T/dt (cos alpha = 1; docs/model.md §13.6)."""
     return (vmtc * kS * kT - (kS + kP + kT) * fdot_iso) / (kS * kT + kS * (q0 + kP) + kP * q0 + kT * q0)
 
 
