@@ -85,8 +85,10 @@ def cmd_fit_fv(args) -> int:
     import numpy as np
     from .config import load_config
     from .crossbridge import fit_rates, plot_fv
-    load_config(args.config)  # validates the config; the Hill target uses its defaults (crossbridge.md A.11)
+    config = load_config(args.config)  # validates the config; the Hill target uses its defaults (crossbridge.md A.11)
     grid = np.linspace(args.v_min, args.v_max, args.n_points)
+    if args.ce == "biophysical":
+        return _fit_fv_biophysical(args, config, grid)
     fit = fit_rates(v_grid=grid, eps=args.eps)
     out = {"f1": fit.f1, "g2": fit.g2, "g3": fit.g3, "rms": fit.rms, "eps": fit.eps}
     if args.plot:
@@ -96,6 +98,37 @@ def cmd_fit_fv(args) -> int:
         print(json.dumps(out))
     else:
         print(f"f1 {fit.f1:.1f} 1/s   g2 {fit.g2:.1f} 1/s   g3 {fit.g3:.1f} 1/s   RMS misfit {fit.rms:.4f} F0")
+    return 0
+
+
+def _fit_fv_biophysical(args, config, grid) -> int:
+    """jumpopt fit-fv --ce biophysical: fit the biophysical rates (f, k11, k21, k22 by default) to the Hill F-v."""
+    import dataclasses
+
+    from .biophysical_fit import Rates, fit_rates, plot_fit
+    from .simulate.ce_biophysical_dm import load_bp
+    free = tuple(k.strip() for k in args.free.split(",") if k.strip())
+    allowed = ("f", "w", "k11", "k12", "k21", "k22")
+    bad = [k for k in free if k not in allowed]
+    if bad or not free:
+        raise JumpoptError(f"--free: expected a comma-separated list of {', '.join(allowed)}, got {args.free!r}")
+    bc = config.biophysical
+    base = Rates(**{k: getattr(bc, k) for k in allowed})
+    bp = load_bp(config)
+    fit = fit_rates(bp, v_grid=grid, ca=bc.ca, free=free, base=base)
+    out = dict(dataclasses.asdict(fit.rates), rms=fit.rms, max_abs=fit.max_abs, v_max_abs=fit.v_max_abs,
+               free=list(free))
+    out = {k: float(v) if k != "free" else v for k, v in out.items()}
+    if args.plot:
+        plot_fit(fit, bp, args.plot, ca=bc.ca)
+        out["plot"] = str(args.plot)
+    if args.json:
+        print(json.dumps(out))
+    else:
+        r = fit.rates
+        print(f"f {r.f:.3f} 1/s   w {r.w:.4g} h   k11 {r.k11:.3f} 1/s   k12 {r.k12:.4g} 1/h   k21 {r.k21:.3f} 1/s   "
+              f"k22 {r.k22:.5g} 1/h")
+        print(f"RMS misfit {fit.rms:.4f} F0, largest {fit.max_abs:.4f} F0 at v = {fit.v_max_abs:g} lce_opt/s")
     return 0
 
 
@@ -301,6 +334,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--v-min", type=float, default=-12.0, help="lowest velocity (lce_opt/s)")
     p.add_argument("--v-max", type=float, default=8.0, help="highest velocity (lce_opt/s)")
     p.add_argument("--n-points", type=int, default=41, help="number of velocities")
+    p.add_argument("--ce", choices=("huxley", "biophysical"), default="huxley",
+                   help="CE whose rates are fitted (biophysical: the [biophysical] section's set, steady full model)")
+    p.add_argument("--free", default="f,k11,k21,k22", help="biophysical: the rates to fit (of f, w, k11, k12, k21, k22)")
     p.set_defaults(func=cmd_fit_fv)
 
     p = sub.add_parser("optimize", help="find the switch times of the highest jump (GA); resumable")

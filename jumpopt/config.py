@@ -232,6 +232,34 @@ def _probability(path: str, value: float) -> None:
 
 
 @dataclass(frozen=True)
+class JumpBiophysicalConfig:
+    """The biophysical CEs in the jump (docs/model.md §14): parameter file, calcium, the fitted rates, numerics."""
+
+    params: str = "tutorial"          # biophysical parameter set: "tutorial" or a TOML file (relative to the config)
+    ca: float = 31.6227766016838      # uM, constant calcium (pCa 4.5: saturating; the drive is act = q, §14.1)
+    f: float = 88.91                  # 1/s, attachment-rate integral (the tutorial's; configs carry the fitted value)
+    w: float = 1.0 / 6.0              # h, SD of the attachment Gaussian
+    k11: float = 29.24                # 1/s, detachment branch k11 exp(-k12 x)
+    k12: float = 2.0                  # 1/h
+    k21: float = 13.92                # 1/s, detachment branch k21 exp(k22 x)
+    k22: float = 1.258                # 1/h
+    thick: str = "non-conserving"     # thick filament variant (docs/model.md §13.4)
+    balance_rate: float = 1000.0      # 1/s, drift correction of F_SE = F_CE + F_PE in the velocity constraint
+    snapshot_every: int = 0           # steps between snapshots of N_on, Q0, DRX of every muscle (0: none)
+
+    def validate(self, p: str) -> None:
+        """Check ranges."""
+        for name in ("ca", "f", "w", "k11", "k21"):
+            _positive(f"{p}.{name}", getattr(self, name))
+        for name in ("k12", "k22", "balance_rate"):
+            _positive(f"{p}.{name}", getattr(self, name), strict=False)
+        _choice(f"{p}.thick", self.thick, ("non-conserving", "conserving"))
+        _integer(f"{p}.snapshot_every", self.snapshot_every, 0)
+        if not self.params:
+            raise ConfigError(f"{p}.params: expected 'tutorial' or a parameter file, got an empty string")
+
+
+@dataclass(frozen=True)
 class GAConfig:
     """The genetic algorithm over the six switch times (model.md §9; defaults from tests/test_ga.py).
 
@@ -341,6 +369,7 @@ class Config:
     stimulation: StimulationConfig = field(default_factory=StimulationConfig)
     integrator: IntegratorConfig = field(default_factory=IntegratorConfig)
     huxley: HuxleyConfig = field(default_factory=HuxleyConfig)
+    biophysical: JumpBiophysicalConfig = field(default_factory=JumpBiophysicalConfig)
     ga: GAConfig = field(default_factory=GAConfig)
     run: RunConfig = field(default_factory=RunConfig)
     base_dir: str = field(default=".", metadata={"internal": True})  # folder the config came from

@@ -63,12 +63,19 @@ def _huxley_dm():
     return CEModel("huxley-dm", ce_huxley_dm.rhs, ce_huxley_dm.advance, ce_huxley_dm.setup, ce_huxley_dm.summarize)
 
 
+def _biophysical_dm():
+    from . import ce_biophysical_dm
+    return CEModel("biophysical-dm", ce_biophysical_dm.rhs, ce_biophysical_dm.advance, ce_biophysical_dm.setup,
+                   ce_biophysical_dm.summarize, ce_biophysical_dm.snapshots)
+
+
 # name -> factory (imported lazily, so a config can be validated without compiling kernels)
 CE_MODELS: dict[str, Callable[[], CEModel]] = {
     "hill": _hill,
     "huxley": _huxley,
     "huxley-dm": _huxley_dm,
     "huxley-fast": _huxley_fast,
+    "biophysical-dm": _biophysical_dm,
 }
 
 

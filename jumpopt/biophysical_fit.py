@@ -1,0 +1,227 @@
+"""The biophysical CE's steady force-velocity and the fit of its rates to the jump's Hill curve (docs/model.md §14).
+
+Steady state at constant strain rate u (h/s, > 0 lengthening) of the tutorial's full distribution model (§13.2-13.4)
+at N_tot = 1: u dn/dx = a beta(x) - g(x) n with the global source factor a = DRX (N_on - Q0), so n = a phi(x) with
+phi the solution for a = 1 (a linear ODE in x, integrated along the characteristic by the exact exponential cell
+update from where beta vanishes). The filaments then fix a: with Q0 = a Phi0, F_XB = a (Phi1 + ps Phi0),
+DRX = k1'/(k1' + k2) (thick filament at rest, non-conserving form), N_on = a / DRX + Q0, and a solves
+dN_on/dt = 0 (the thin filament) by bisection. Force-velocity F(v) / F(0) with u = gamma_L v (v in lce_opt/s).
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from numba import njit
+
+from .model import biophysical as B
+
+X_SUPPORT = 1.5            # h, |x| beyond which beta is treated as 0 (9 w at the tutorial's w)
+MAX_SPAN = 400.0           # h, the march stops this far past the support at the latest
+NTOL = 1e-14               # the march stops once phi has fallen below NTOL times its largest value past the support
+
+
+@njit(cache=True)
+def unit_moments(u, f, w, k11, k12, k21, k22, dx):
+    """(Phi0, Phi1) of the steady distribution for unit source a = 1 at strain rate u (h/s); h and h^2 units."""
+    xs = max(X_SUPPORT, 9.0 * w)
+    if u == 0.0:
+        n = int(math.ceil(2.0 * xs / dx))
+        h = 2.0 * xs / n
+        p0 = 0.0
+        p1 = 0.0
+        for i in range(n):
+            x = -xs + (i + 0.5) * h
+            v = B.attachment(x, f, w) / B.detachment(x, k11, k12, k21, k22)
+            p0 += v * h
+            p1 += x * v * h
+        return p0, p1
+    d = 1.0 if u > 0.0 else -1.0
+    au = abs(u)
+    x = -d * xs
+    phi = 0.0
+    p0 = 0.0
+    p1 = 0.0
+    peak = 0.0
+    while True:
+        xm = x + 0.5 * d * dx
+        g = B.detachment(xm, k11, k12, k21, k22)
+        beta = B.attachment(xm, f, w)
+        inf = beta / g
+        e = math.exp(-g * dx / au)
+        phi1 = inf + (phi - inf) * e
+        # exact integral of phi over the cell for frozen rates: inf dx + (phi - inf) (1 - e) au / g
+        cell = inf * dx + (phi - inf) * (1.0 - e) * au / g
+        p0 += cell
+        p1 += xm * cell
+        phi = phi1
+        x += d * dx
+        past = d * x - xs
+        if past > 0.0:
+            peak = max(peak, phi)
+            if phi <= NTOL * peak or past > MAX_SPAN:
+                break
+    return p0, p1
+
+
+@njit(cache=True)
+def steady_a(p0, p1, ps, ca, kon, koff, kcoop, j1, j2, jf):
+    """Source factor a = DRX (N_on - Q0) of the steady state at N_tot = 1 (bisection on the thin-filament rate)."""
+    lo, hi = 0.0, 1.0
+    # largest a with N_on <= 1
+    for _ in range(200):
+        fxb = hi * (p1 + ps * p0)
+        kp = B.recruitment(fxb, 1.0, j1, jf)
+        drx = kp / (kp + j2)
+        if hi / drx + hi * p0 >= 1.0:
+            break
+        hi *= 2.0
+    a_hi = hi
+    lo2, hi2 = 0.0, a_hi
+    for _ in range(200):
+        mid = 0.5 * (lo2 + hi2)
+        fxb = mid * (p1 + ps * p0)
+        kp = B.recruitment(fxb, 1.0, j1, jf)
+        drx = kp / (kp + j2)
+        if mid / drx + mid * p0 >= 1.0:
+            hi2 = mid
+        else:
+            lo2 = mid
+    a_max = lo2
+    lo, hi = 0.0, a_max
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        fxb = mid * (p1 + ps * p0)
+        kp = B.recruitment(fxb, 1.0, j1, jf)
+        drx = kp / (kp + j2)
+        q0 = mid * p0
+        non = mid / drx + q0
+        if B.thin_rate(non, q0, 1.0, ca, kon, koff, kcoop) > 0.0:
+            lo = mid
+        else:
+            hi = mid
+        if hi - lo <= 1e-15 * hi:
+            break
+    return 0.5 * (lo + hi)
+
+
+@njit(cache=True)
+def steady_forces(v, gamma, f, w, k11, k12, k21, k22, ps, ca, kon, koff, kcoop, j1, j2, jf, dx):
+    """Steady F_XB (XB units, N_tot = 1) at each velocity v (lce_opt/s) and the isometric one."""
+    out = np.empty(v.size + 1)
+    for i in range(v.size + 1):
+        u = gamma * v[i] if i < v.size else 0.0
+        p0, p1 = unit_moments(u, f, w, k11, k12, k21, k22, dx)
+        a = steady_a(p0, p1, ps, ca, kon, koff, kcoop, j1, j2, jf)
+        out[i] = a * (p1 + ps * p0)
+    return out
+
+
+@dataclass(frozen=True)
+class Rates:
+    """The four fitted rates and the two fixed shape parameters of the biophysical CE (tutorial names and units)."""
+
+    f: float = 88.91
+    w: float = 1.0 / 6.0
+    k11: float = 29.24
+    k12: float = 2.0
+    k21: float = 13.92
+    k22: float = 1.258
+
+
+def steady_fv(v, rates: Rates, bp: np.ndarray, ca: float = 31.6227766016838, dx: float = 0.002,
+              normalise: bool = True) -> np.ndarray:
+    """Steady F(v) of the full model at N_tot = 1: divided by F(0) (normalise) or in F0 via bp's Fscale."""
+    v = np.atleast_1d(np.asarray(v, float))
+    out = steady_forces(v, bp[B.BP_GAMMA], rates.f, rates.w, rates.k11, rates.k12, rates.k21, rates.k22,
+                        bp[B.BP_PS], ca, bp[B.BP_KON], bp[B.BP_KOFF], bp[B.BP_KCOOP], bp[B.BP_J1], bp[B.BP_J2],
+                        bp[B.BP_JF], dx)
+    return out[:-1] / out[-1] if normalise else out[:-1] * bp[B.BP_FSCALE]
+
+
+#: deterministic starts for (f, k11, k21, k22): around the Huxley fit's magnitudes and a factor ~3 around them
+DEFAULT_STARTS = ((1000.0, 300.0, 300.0, 1.0), (3000.0, 1000.0, 100.0, 2.0), (300.0, 100.0, 1000.0, 0.5),
+                  (1000.0, 3000.0, 30.0, 3.0))
+
+
+@dataclass(frozen=True)
+class BioFit:
+    """Result of fit_rates: the rates, RMS and largest misfit (F0) and where, and both curves on the grid."""
+
+    rates: Rates
+    rms: float
+    max_abs: float
+    v_max_abs: float
+    v: np.ndarray = field(repr=False)
+    F_target: np.ndarray = field(repr=False)
+    F_model: np.ndarray = field(repr=False)
+    free: tuple = ("f", "k11", "k21", "k22")
+    nfev: int = 0
+    seconds: float = 0.0
+    starts: tuple = field(default=(), repr=False)
+
+
+def fit_rates(bp, v_grid=np.linspace(-12.0, 8.0, 41), target=None, ca: float = 31.6227766016838,
+              free=("f", "k11", "k21", "k22"), starts=DEFAULT_STARTS, base: Rates = Rates(), dx: float = 0.002,
+              tol: float = 1e-10) -> BioFit:
+    """Fit the free rates (log parameters, scipy least_squares, vertical residuals F(v)/F(0) - Hill(v); A.11)."""
+    from scipy.optimize import least_squares
+
+    from .crossbridge import hill_fv_target
+    target = target or hill_fv_target
+    t0 = time.perf_counter()
+    v = np.asarray(v_grid, float).ravel()
+    F_t = np.asarray(target(v), float)
+    names = tuple(free)
+
+    def rates_of(theta):
+        vals = dict(zip(names, np.exp(theta)))
+        return Rates(**{k: vals.get(k, getattr(base, k)) for k in ("f", "w", "k11", "k12", "k21", "k22")})
+
+    def resid(theta):
+        return steady_fv(v, rates_of(theta), bp, ca, dx) - F_t
+
+    best, tried, nfev = None, [], 0
+    for s in starts:
+        start = dict(zip(("f", "k11", "k21", "k22"), s))
+        th0 = np.log([start.get(k, getattr(base, k)) for k in names])
+        r = least_squares(resid, th0, method="trf", bounds=(math.log(1e-3), math.log(1e6)), ftol=tol, xtol=tol,
+                          gtol=tol, max_nfev=400)
+        nfev += int(r.nfev)
+        tried.append((tuple(s), tuple(float(q) for q in np.exp(r.x)), float(np.sqrt(np.mean(r.fun ** 2)))))
+        if best is None or r.cost < best.cost:
+            best = r
+    rates = rates_of(best.x)
+    F_m = steady_fv(v, rates, bp, ca, dx)
+    res = F_m - F_t
+    i = int(np.argmax(np.abs(res)))
+    return BioFit(rates, float(np.sqrt(np.mean(res ** 2))), float(abs(res[i])), float(v[i]), v, F_t, F_m, names,
+                  nfev, time.perf_counter() - t0, tuple(tried))
+
+
+def plot_fit(fit: BioFit, bp, path, ca: float = 31.6227766016838):
+    """The 2019 paper's Fig. 1 for the biophysical CE: Hill target and the steady F-v at the fitted rates."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .crossbridge import hill_fv_target
+    vf = np.linspace(float(fit.v.min()), float(fit.v.max()), 201)
+    r = fit.rates
+    fig, ax = plt.subplots(figsize=(5.0, 3.8))
+    ax.plot(vf, hill_fv_target(vf), "b-", lw=1.6, label="Hill")
+    ax.plot(vf, steady_fv(vf, r, bp, ca), "r--", lw=1.6,
+            label=f"biophysical (f={r.f:.0f}, k11={r.k11:.0f}, k21={r.k21:.0f}, k22={r.k22:.3g})")
+    ax.plot(fit.v, fit.F_model, "r.", ms=4)
+    ax.axhline(0.0, color="0.7", lw=0.6)
+    ax.axvline(0.0, color="0.7", lw=0.6)
+    ax.set_xlabel("CE velocity [lceopt/s] (< 0: shortening)")
+    ax.set_ylabel("F / F(0)")
+    ax.set_title(f"Steady F-v, RMS = {fit.rms:.4f} F0", fontsize=9)
+    ax.legend(fontsize=7, loc="upper left")
+    fig.tight_layout()
+    fig.savefig(path, dpi=150)
+    plt.close(fig)
+    return path
