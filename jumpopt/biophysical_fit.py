@@ -225,3 +225,121 @@ def plot_fit(fit: BioFit, bp, path, ca: float = 31.6227766016838):
     fig.savefig(path, dpi=150)
     plt.close(fig)
     return path
+
+
+# ---------------------------------------------------------------------------------------------------
+# Hill curves from the biophysical model (B.10 of the tutorial; docs/model.md §14.5)
+
+FL_LENGTHS = tuple(round(-0.5 + 0.1 * i, 10) for i in range(11))                       # L0 from the reference
+FV_VELOCITIES = tuple(round(-2.0 + 0.1 * i, 10) for i in range(41))                    # L0/s, > 0 lengthening
+PCAS = (4.5, 5.0) + tuple(round(5.5 + 0.1 * i, 10) for i in range(11)) + (7.0, 7.5, 8.0, 8.5, 9.0)
+HOLD = 3.0                                                                             # s, isometric hold
+
+
+def fl_parabola(x, fmax, x0, width):
+    """F-L form fitted to the model: fmax (1 - ((x - x0)/width)^2), floored at 0 (x in L0)."""
+    return fmax * np.maximum(1.0 - ((np.asarray(x) - x0) / width) ** 2, 0.0)
+
+
+def fpca_hill(pca, n, pca50, floor):
+    """Normalised F-pCa form fitted to the model: floor + (1 - floor) / (1 + 10^(n (pCa - pCa50))) (Hill in Ca)."""
+    return floor + (1.0 - floor) / (1.0 + 10.0 ** (n * (np.asarray(pca) - pca50)))
+
+
+def hill_curves(bp, ca: float = 31.6227766016838, hold: float = HOLD, lengths=FL_LENGTHS, velocities=FV_VELOCITIES,
+                pcas=PCAS) -> dict:
+    """F-L and F-pCa (the full model's fibre, isometric, force at the end of `hold`) and the steady F-v, in F0.
+
+    F-L at pCa 4.5 at each imposed length; F-pCa at the reference length; F-v the constant-velocity steady state
+    of the full model at N_tot = 1 (Fscale F_XB, no passive force; §14.5). F-v and F-pCa also normalised.
+    """
+    from .config import load_fibre_config
+    from .fibre import run_protocol
+    pca_ref = 6.0 - math.log10(ca)
+    fc = load_fibre_config(None, {"protocol.tiso": hold, "protocol.lengths": list(lengths),
+                                  "protocol.pcas": list(pcas), "protocol.pca": pca_ref})
+    fl, _, st1 = run_protocol("isometric", "biophysical", _with_pca(fc, pca_ref), bp)
+    fp, _, st2 = run_protocol("fpca", "biophysical", fc, bp)
+    rates = Rates(*(float(bp[i]) for i in (B.BP_F, B.BP_W, B.BP_K11, B.BP_K12, B.BP_K21, B.BP_K22)))
+    v = np.asarray(velocities, float)
+    fv = steady_fv(v, rates, bp, ca, normalise=False)
+    f_iso = steady_fv([0.0], rates, bp, ca, normalise=False)[0]
+    fpf = np.asarray(fp["force"], float)
+    ref = fpf[int(np.argmin(np.abs(np.asarray(pcas) - 4.5)))]
+    return {"fl": {"x": list(map(float, lengths)), "force": list(map(float, fl["force"]))},
+            "fv": {"x": list(map(float, v)), "force": fv.tolist(), "force_norm": (fv / f_iso).tolist()},
+            "fpca": {"x": list(map(float, pcas)), "force": fpf.tolist(), "force_norm": (fpf / ref).tolist()},
+            "status": "ok" if st1 == st2 == "ok" else (st1 if st1 != "ok" else st2)}
+
+
+def _with_pca(fc, pca):
+    """The fibre config with protocol.pca set."""
+    import dataclasses
+    return dataclasses.replace(fc, protocol=dataclasses.replace(fc.protocol, pca=pca))
+
+
+def fit_hill(curves: dict) -> dict:
+    """Hill forms fitted to the curves: F-L parabola, the van Soest & Bobbert F-v (arel, brel, fasympt, slopfac)
+    on the normalised F-v, and the Hill equation in Ca on the normalised F-pCa; each with its largest residual."""
+    from scipy.optimize import curve_fit
+
+    from .crossbridge import hill_fv_target
+    out = {}
+    x, F = np.asarray(curves["fl"]["x"]), np.asarray(curves["fl"]["force"])
+    (fmax, x0, width), _ = curve_fit(fl_parabola, x, F, p0=(F.max(), x[np.argmax(F)], 0.6))
+    out["fl"] = {"fmax": float(fmax), "x0": float(x0), "width": float(abs(width)),
+                 "max_residual": float(np.abs(fl_parabola(x, fmax, x0, width) - F).max())}
+    x, F = np.asarray(curves["fv"]["x"]), np.asarray(curves["fv"]["force_norm"])
+    form = lambda v, arel, brel, fas, slop: hill_fv_target(v, arel, brel, fas, slop)
+    p, _ = curve_fit(form, x, F, p0=(0.3, 1.0, 1.5, 2.0), bounds=([1e-3, 1e-3, 1.0 + 1e-6, 1e-3], [10, 100, 10, 100]))
+    out["fv"] = {"arel": float(p[0]), "brel": float(p[1]), "fasympt": float(p[2]), "slopfac": float(p[3]),
+                 "max_residual": float(np.abs(form(x, *p) - F).max())}
+    x, F = np.asarray(curves["fpca"]["x"]), np.asarray(curves["fpca"]["force_norm"])
+    (n, pca50, floor), _ = curve_fit(fpca_hill, x, F, p0=(10.0, 6.05, 0.01))
+    out["fpca"] = {"n": float(n), "pca50": float(pca50), "floor": float(floor),
+                   "max_residual": float(np.abs(fpca_hill(x, n, pca50, floor) - F).max())}
+    return out
+
+
+def curves_table(curves: dict):
+    """The curves as one long table: curve, x, force (F0), force_norm (NaN for F-L)."""
+    import pandas as pd
+    parts = [pd.DataFrame({"curve": name, "x": curves[name]["x"], "force": curves[name]["force"],
+                           "force_norm": curves[name].get("force_norm", [float("nan")] * len(curves[name]["x"]))})
+             for name in ("fl", "fv", "fpca")]
+    return pd.concat(parts, ignore_index=True)
+
+
+def plot_curves(curves: dict, hill: dict, path):
+    """The three curves (points) and their fitted Hill forms (lines), saved to path (PNG)."""
+    from .analysis.figures import _pyplot
+    from .crossbridge import hill_fv_target
+    from .io import _atomic_write
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.8))
+    x = np.asarray(curves["fl"]["x"])
+    xf = np.linspace(x.min(), x.max(), 201)
+    h = hill["fl"]
+    axes[0].plot(x, curves["fl"]["force"], "o")
+    axes[0].plot(xf, fl_parabola(xf, h["fmax"], h["x0"], h["width"]), "-")
+    axes[0].set_xlabel("length (L0 from the reference)")
+    axes[0].set_ylabel("force (F0)")
+    x = np.asarray(curves["fv"]["x"])
+    xf = np.linspace(x.min(), x.max(), 201)
+    h = hill["fv"]
+    axes[1].plot(x, curves["fv"]["force_norm"], "o", ms=3)
+    axes[1].plot(xf, hill_fv_target(xf, h["arel"], h["brel"], h["fasympt"], h["slopfac"]), "-")
+    axes[1].set_xlabel("velocity (L0/s, > 0 lengthening)")
+    axes[1].set_ylabel("F / F(0)")
+    x = np.asarray(curves["fpca"]["x"])
+    xf = np.linspace(x.min(), x.max(), 201)
+    h = hill["fpca"]
+    axes[2].plot(x, curves["fpca"]["force_norm"], "o")
+    axes[2].plot(xf, fpca_hill(xf, h["n"], h["pca50"], h["floor"]), "-")
+    axes[2].set_xlabel("pCa")
+    axes[2].set_ylabel("F / F(pCa 4.5)")
+    axes[2].invert_xaxis()
+    fig.tight_layout()
+    _atomic_write(path, lambda fh: fig.savefig(fh, format="png", dpi=120))
+    plt.close(fig)
+    return path

@@ -132,6 +132,37 @@ def _fit_fv_biophysical(args, config, grid) -> int:
     return 0
 
 
+def cmd_fit_hill(args) -> int:
+    """jumpopt fit-hill: F-L, steady F-v and F-pCa of a biophysical parameter set, and Hill forms fitted to them."""
+    from .biophysical_fit import curves_table, fit_hill, hill_curves, plot_curves
+    from .io import write_text_atomic
+    from .model.biophysical import load_params
+    bp = load_params(args.params)
+    curves = hill_curves(bp)
+    status = curves.pop("status")
+    hill = fit_hill(curves)
+    if args.out:
+        write_text_atomic(args.out, curves_table(curves).to_csv(index=False))
+    if args.plot:
+        plot_curves(curves, hill, args.plot)
+    if args.json:
+        out = dict(curves, hill=hill)
+        if status != "ok":
+            out["status"] = status
+        print(json.dumps(out))
+    else:
+        h = hill
+        print(f"F-L   parabola fmax {h['fl']['fmax']:.4f} F0, centre {h['fl']['x0']:+.4f} L0, half-width "
+              f"{h['fl']['width']:.4f} L0 (largest residual {h['fl']['max_residual']:.4f} F0)")
+        print(f"F-v   arel {h['fv']['arel']:.4f}, brel {h['fv']['brel']:.4f} L0/s, fasympt {h['fv']['fasympt']:.4f}, "
+              f"slopfac {h['fv']['slopfac']:.4f} (largest residual {h['fv']['max_residual']:.4f})")
+        print(f"F-pCa n {h['fpca']['n']:.3f}, pCa50 {h['fpca']['pca50']:.4f}, floor {h['fpca']['floor']:.4f} "
+              f"(largest residual {h['fpca']['max_residual']:.4f})")
+        if status != "ok":
+            print(f"status {status}")
+    return 0
+
+
 def _overrides(pairs) -> dict:
     """Parse --set key=value items (values as TOML, bare words as strings)."""
     from .config import parse_value
@@ -338,6 +369,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="CE whose rates are fitted (biophysical: the [biophysical] section's set, steady full model)")
     p.add_argument("--free", default="f,k11,k21,k22", help="biophysical: the rates to fit (of f, w, k11, k12, k21, k22)")
     p.set_defaults(func=cmd_fit_fv)
+
+    p = sub.add_parser("fit-hill", help="Hill curves (F-L, steady F-v, F-pCa) from a biophysical parameter set")
+    p.add_argument("--params", default="tutorial", help="parameter set: tutorial or a TOML file")
+    p.add_argument("--out", type=Path, help="write the curves as a CSV table (curve, x, force, force_norm)")
+    p.add_argument("--plot", type=Path, help="draw the curves and the fitted Hill forms (PNG)")
+    p.add_argument("--json", action="store_true", help="print the curves and the fitted parameters as JSON")
+    p.set_defaults(func=cmd_fit_hill)
 
     p = sub.add_parser("optimize", help="find the switch times of the highest jump (GA); resumable")
     p.add_argument("config", help="experiment config (TOML) with a [ga] section")
