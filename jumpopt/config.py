@@ -246,6 +246,14 @@ class JumpBiophysicalConfig:
     thick: str = "non-conserving"     # thick filament variant (docs/model.md §13.4)
     balance_rate: float = 1000.0      # 1/s, drift correction of F_SE = F_CE + F_PE in the velocity constraint
     snapshot_every: int = 0           # steps between snapshots of N_on, Q0, DRX of every muscle (0: none)
+    # the full distribution (biophysical; docs/model.md §14.3)
+    x_support: float = 1.5            # h, |x| beyond which beta is treated as 0 (at least 9 w is used)
+    jump_dx: float = 0.02             # h, bin width
+    jump_max_step: float = 1e-4       # s, largest integrator step of the full model
+    jump_window: int = 4000           # bins, capacity of each muscle's window (more: status window_overflow)
+    jump_drop: float = 1e-12          # bins outside the support below jump_drop * max n leave the window
+    jump_corrector: int = 1           # extra passes of the step update with the corrected end values
+    jump_max_travel: float = 0.3      # h, bins travel at most this far per sub-step of the exact update
 
     def validate(self, p: str) -> None:
         """Check ranges."""
@@ -255,6 +263,11 @@ class JumpBiophysicalConfig:
             _positive(f"{p}.{name}", getattr(self, name), strict=False)
         _choice(f"{p}.thick", self.thick, ("non-conserving", "conserving"))
         _integer(f"{p}.snapshot_every", self.snapshot_every, 0)
+        for name in ("x_support", "jump_dx", "jump_max_step", "jump_max_travel"):
+            _positive(f"{p}.{name}", getattr(self, name))
+        _positive(f"{p}.jump_drop", self.jump_drop, strict=False)
+        _integer(f"{p}.jump_window", self.jump_window, 64)
+        _integer(f"{p}.jump_corrector", self.jump_corrector, 0, 10)
         if not self.params:
             raise ConfigError(f"{p}.params: expected 'tutorial' or a parameter file, got an empty string")
 

@@ -168,3 +168,93 @@ def test_cli_fit_fv_biophysical():
     assert res["f"] == pytest.approx(229.128, rel=1e-4) and res["k12"] == 2.0
     bad = subprocess.run(cmd[:-1] + ["--free", "f,nope"], capture_output=True, text=True)
     assert bad.returncode == 2 and "--free" in bad.stderr and "Traceback" not in bad.stderr
+
+
+# ---------------------------------------------------------------------------------------------------
+# the full distribution in the jump (ce_biophysical)
+
+from jumpopt.simulate import ce_biophysical as CF  # noqa: E402
+
+BFULL = CONFIGS / "biophysical.toml"
+
+
+@pytest.fixture(scope="module")
+def full_config():
+    return load_config(BFULL)
+
+
+@pytest.fixture(scope="module")
+def full_p1(full_config):
+    sim = Simulator(full_config)
+    return sim, sim.run()
+
+
+def test_full_discrete_steady_state_is_a_fixed_point(full_config):
+    """The bins' isometric state: thin and thick rates 0 and n = a beta/g, so F_XB = a (P1 + ps P0) at N_tot = 1."""
+    cp = np.zeros(CF.CP_MUS)
+    cp[:17] = CE.filament_cp(full_config.biophysical, CE.load_bp(full_config))
+    k, n, non, drx, fxb, a = CF.discrete_steady(cp, 0.02, 1.5)
+    q0 = n.sum() * 0.02
+    assert B.thin_rate(non, q0, 1.0, cp[CE.CP_CA], cp[CE.CP_KON], cp[CE.CP_KOFF], cp[CE.CP_KCOOP]) == pytest.approx(
+        0.0, abs=1e-9)
+    assert B.thick_rate(drx, q0, 0.0, fxb, 1.0, cp[CE.CP_J1], cp[CE.CP_J2], cp[CE.CP_JF], False) == pytest.approx(
+        0.0, abs=1e-9)
+    assert a == pytest.approx(drx * (non - q0), rel=1e-12)
+    s_dm = CE.steady_state(cp)
+    assert q0 == pytest.approx(s_dm[1], rel=2e-3) and non == pytest.approx(s_dm[0], rel=2e-3)
+
+
+def test_full_p1_status_balance_and_invariants(full_p1, p1):
+    """Full model at P1: ok, balance <= 1e-3 Fmax, 0 <= Q0 <= N_on (every step), DRX in [0, 1]; near the DM."""
+    sim, res = full_p1
+    assert str(res.status) == "ok"
+    tr = res.trajectory
+    fmax = sim.arrays.mp[:, P.MP_FMAX]
+    bal = (tr[[f"fse_{m}" for m in MUSCLES]].to_numpy() - tr[[f"fce_{m}" for m in MUSCLES]].to_numpy()
+           - tr[[f"fpe_{m}" for m in MUSCLES]].to_numpy()) / fmax
+    assert np.abs(bal).max() <= 1e-3
+    assert min(res.extras["free_min"]) >= 0.0                       # N_on - Q0 at every accepted step
+    q0 = tr[[f"Q0_{m}" for m in MUSCLES]].to_numpy()
+    drx = tr[[f"DRX_{m}" for m in MUSCLES]].to_numpy()
+    assert q0.min() >= 0.0 and drx.min() >= 0.0 and drx.max() <= 1.0
+    assert abs(res.height - p1[1].height) < 0.01                     # DM against full (measured 5.8 mm)
+
+
+def test_full_at_rest_for_half_a_second(full_config):
+    """Switch times 0.5 s, static start: SEE forces, N_on and DRX change by < 1e-9 (relative) over 0.5 s."""
+    # 0.50005 s: not a multiple of jump_max_step, so the integrator does not end on a round-off-sized step
+    cfg = with_overrides(full_config, {"stimulation.switch_times": [0.50005] * 6, "integrator.t_after_last_switch": 1e-9,
+                                       "integrator.takeoff_detection": False, "integrator.record_dt": 0.01,
+                                       "integrator.max_steps": 200_000})
+    sim = Simulator(cfg)
+    res = sim.run()
+    assert str(res.status) == "t_max" and res.t_stop == pytest.approx(0.50005, abs=1e-6)
+    fse = res.trajectory[[f"fse_{m}" for m in MUSCLES]].to_numpy()
+    assert np.abs(fse / fse[0] - 1).max() < 1e-9
+    wcap = full_config.biophysical.jump_window
+    for m in range(6):
+        b = CF.block(m, wcap)
+        for h in (CF.H_NON, CF.H_DRX, CF.H_M0):
+            assert res.state["z"][b + h] == pytest.approx(sim.setup.z[b + h], rel=1e-9)
+
+
+def test_full_step_convergence(full_config):
+    """P1 height converges as jump_max_step halves (differences shrink at least 2.5-fold per halving)."""
+    h = [Simulator(with_overrides(full_config, {"biophysical.jump_max_step": dt})).run(record=False).height
+         for dt in (2e-4, 1e-4, 5e-5)]
+    d1, d2 = abs(h[1] - h[0]), abs(h[2] - h[1])
+    assert d2 < d1 / 2.5 and d2 < 3e-4
+
+
+def test_full_random_patterns_fast(full_config):
+    """A few random switch-time vectors with the full model: no exception, no NaN."""
+    counts = _check_patterns(full_config, _random_patterns(3, seed=7))
+    assert sum(counts.values()) == 3
+
+
+@pytest.mark.slow
+def test_full_random_patterns_1000(full_config):
+    """10^3 random switch-time vectors with the full model (slow: ~10 min)."""
+    counts = _check_patterns(full_config, _random_patterns(1000))
+    print("status counts:", counts)
+    assert sum(counts.values()) == 1000

@@ -69,6 +69,12 @@ def _biophysical_dm():
                    ce_biophysical_dm.summarize, ce_biophysical_dm.snapshots)
 
 
+def _biophysical():
+    from . import ce_biophysical
+    return CEModel("biophysical", ce_biophysical.rhs, ce_biophysical.advance, ce_biophysical.setup,
+                   ce_biophysical.summarize)
+
+
 # name -> factory (imported lazily, so a config can be validated without compiling kernels)
 CE_MODELS: dict[str, Callable[[], CEModel]] = {
     "hill": _hill,
@@ -76,6 +82,7 @@ CE_MODELS: dict[str, Callable[[], CEModel]] = {
     "huxley-dm": _huxley_dm,
     "huxley-fast": _huxley_fast,
     "biophysical-dm": _biophysical_dm,
+    "biophysical": _biophysical,
 }
 
 
