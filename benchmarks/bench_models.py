@@ -1,7 +1,7 @@
 """Benchmark one squat jump (pattern P1) for every fast CE model in one run: ms per jump and the ratio to Hill.
 
-Each shipped config as it is (configs/hill.toml, huxley-fast, huxley-dm, biophysical-dm, biophysical), the
-same start for all (`--set`-style overrides with --static: initial_state.com_over_toe = true); medians over
+Each shipped config as it is (configs/hill.toml, huxley-fast, huxley-dm, biophysical-dm, the same with
+biophysical.thin = "quasi-steady", biophysical), the same start for all (`--set`-style overrides with --static: initial_state.com_over_toe = true); medians over
 repeated simulations without trajectory recording after a warm-up (compile time apart).
 
     python benchmarks/bench_models.py [--repeats N] [--json] [--static]
@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-MODELS = ("hill", "huxley-fast", "huxley-dm", "biophysical-dm", "biophysical")
+MODELS = ("hill", "huxley-fast", "huxley-dm", "biophysical-dm", "biophysical-dm:quasi-steady", "biophysical")
 
 
 def median_seconds(sim, repeats: int):
@@ -42,7 +42,9 @@ def main() -> None:
     from jumpopt.simulate import Simulator
     rows = []
     for name in MODELS:
-        cfg = load_config(ROOT / "configs" / f"{name}.toml")
+        cfg = load_config(ROOT / "configs" / f"{name.split(':')[0]}.toml")
+        if name.endswith(":quasi-steady"):
+            cfg = with_overrides(cfg, {"biophysical.thin": "quasi-steady"})
         if args.static:
             cfg = with_overrides(cfg, {"initial_state.com_over_toe": True})
         sim = Simulator(cfg)
@@ -60,7 +62,7 @@ def main() -> None:
     else:
         print(report["machine"])
         for r in rows:
-            print(f"{r['model']:15s} {r['ms']:9.2f} ms  {r['x_hill']:8.1f} x Hill  {r['steps']:6d} steps  "
+            print(f"{r['model']:28s} {r['ms']:9.2f} ms  {r['x_hill']:8.1f} x Hill  {r['steps']:6d} steps  "
                   f"{r['height']:.6f} m ({r['status']})")
 
 

@@ -244,11 +244,12 @@ class JumpBiophysicalConfig:
     k21: float = 13.92                # 1/s, detachment branch k21 exp(k22 x)
     k22: float = 1.258                # 1/h
     thick: str = "non-conserving"     # thick filament variant (docs/model.md §13.4)
+    thin: str = "dynamic"             # thin filament: "dynamic" (the ODE) or "quasi-steady" (DM only; §14.2)
     balance_rate: float = 1000.0      # 1/s, drift correction of F_SE = F_CE + F_PE in the velocity constraint
     snapshot_every: int = 0           # steps between snapshots of N_on, Q0, DRX of every muscle (0: none)
     # the full distribution (biophysical; docs/model.md §14.3)
     x_support: float = 1.5            # h, |x| beyond which beta is treated as 0 (at least 9 w is used)
-    jump_dx: float = 0.02             # h, bin width
+    jump_dx: float = 0.05             # h, bin width of the full model in the jump
     jump_max_step: float = 1e-4       # s, largest integrator step of the full model
     jump_window: int = 4000           # bins, capacity of each muscle's window (more: status window_overflow)
     jump_drop: float = 1e-12          # bins outside the support below jump_drop * max n leave the window
@@ -262,6 +263,7 @@ class JumpBiophysicalConfig:
         for name in ("k12", "k22", "balance_rate"):
             _positive(f"{p}.{name}", getattr(self, name), strict=False)
         _choice(f"{p}.thick", self.thick, ("non-conserving", "conserving"))
+        _choice(f"{p}.thin", self.thin, ("dynamic", "quasi-steady"))
         _integer(f"{p}.snapshot_every", self.snapshot_every, 0)
         for name in ("x_support", "jump_dx", "jump_max_step", "jump_max_travel"):
             _positive(f"{p}.{name}", getattr(self, name))

@@ -192,7 +192,7 @@ def full_p1(full_config):
 def test_full_discrete_steady_state_is_a_fixed_point(full_config):
     """The bins' isometric state: thin and thick rates 0 and n = a beta/g, so F_XB = a (P1 + ps P0) at N_tot = 1."""
     cp = np.zeros(CF.CP_MUS)
-    cp[:17] = CE.filament_cp(full_config.biophysical, CE.load_bp(full_config))
+    cp[:18] = CE.filament_cp(full_config.biophysical, CE.load_bp(full_config))
     k, n, non, drx, fxb, a = CF.discrete_steady(cp, 0.02, 1.5)
     q0 = n.sum() * 0.02
     assert B.thin_rate(non, q0, 1.0, cp[CE.CP_CA], cp[CE.CP_KON], cp[CE.CP_KOFF], cp[CE.CP_KCOOP]) == pytest.approx(
@@ -258,3 +258,27 @@ def test_full_random_patterns_1000(full_config):
     counts = _check_patterns(full_config, _random_patterns(1000))
     print("status counts:", counts)
     assert sum(counts.values()) == 1000
+
+
+def test_quasi_steady_thin_filament(config, p1):
+    """biophysical.thin = quasi-steady (DM): N_on stays on dN_on/dt = 0, P1 within 0.1 mm of the dynamic filament."""
+    cfg = with_overrides(config, {"biophysical.thin": "quasi-steady", "biophysical.snapshot_every": 1})
+    sim = Simulator(cfg)
+    res = sim.run()
+    assert str(res.status) == "ok" and abs(res.height - p1[1].height) < 1e-4
+    assert sim.setup.max_step > 5 * p1[0].setup.max_step             # the stiff thin-filament mode is gone
+    cp = sim.setup.cp
+    y = res.state["y"]
+    for m in range(6):
+        off = L.N_SHARED + CE.NB * m
+        non, q0 = y[off + CE.B_NON], y[off + CE.B_Q0]
+        assert q0 <= non
+    snap = res.snapshots
+    for m in MUSCLES:
+        assert np.all(snap[f"Q0_{m}"].to_numpy() <= snap[f"Non_{m}"].to_numpy())
+    # the stored N_on is the root: the thin-filament rate vanishes there (at the start, N_tot = a0)
+    off = L.N_SHARED
+    a0 = sim.y0[off + CE.B_NON] / CE.steady_state(cp[:CE.CP_MUS])[0]
+    assert B.thin_rate(sim.y0[off + CE.B_NON], sim.y0[off + CE.B_Q0], a0, cp[CE.CP_CA], cp[CE.CP_KON], cp[CE.CP_KOFF],
+                       cp[CE.CP_KCOOP]) == pytest.approx(0.0, abs=1e-9)
+    assert CE.thin_quasi_steady(sim.y0[off + CE.B_Q0], a0, cp) == pytest.approx(sim.y0[off + CE.B_NON], rel=1e-9)

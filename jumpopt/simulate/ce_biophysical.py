@@ -34,9 +34,9 @@ from .layout import (ADVANCE_SIG, NM, RHS_SIG, ST_OK, ST_WINDOW_OVERFLOW, W_EXTR
                      W_VCEREL, Y_WORK)
 from .registry import CESetup
 
-# cp: the filament part of ce_biophysical_dm (17 values), numerics, then per muscle [k_f, lce_init]
-CP_DX, CP_DROP, CP_NCORR, CP_WCAP, CP_TRAVEL, CP_XSUP = range(17, 23)
-CP_MUS, MB = 23, 2
+# cp: the filament part of ce_biophysical_dm (18 values), numerics, then per muscle [k_f, lce_init]
+CP_DX, CP_DROP, CP_NCORR, CP_WCAP, CP_TRAVEL, CP_XSUP = range(18, 24)
+CP_MUS, MB = 24, 2
 M_KF, M_LCE_INIT = range(MB)
 Z_T0 = 0
 (H_KB, H_JA, H_JB, H_LCE, H_LSE, H_M0, H_M1, H_F0, H_F1, H_L0, H_L1, H_A, H_NON, H_DRX, H_WMAX,
@@ -293,7 +293,10 @@ def setup(config, arrays, init):
     mp, ip = arrays.mp, arrays.ip
     wcap = bc.jump_window
     cp = np.zeros(CP_MUS + MB * NM)
-    cp[:17] = filament_cp(bc, load_bp(config))
+    cp[:18] = filament_cp(bc, load_bp(config))
+    if bc.thin != "dynamic":
+        from ..errors import ConfigError
+        raise ConfigError("biophysical.thin: the full model in the jump supports only 'dynamic'")
     xs = max(bc.x_support, 9.0 * bc.w)
     cp[CP_DX], cp[CP_DROP], cp[CP_NCORR], cp[CP_WCAP], cp[CP_TRAVEL], cp[CP_XSUP] = (
         bc.jump_dx, bc.jump_drop, bc.jump_corrector, wcap, bc.jump_max_travel, xs)

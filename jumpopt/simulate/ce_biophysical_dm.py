@@ -27,8 +27,8 @@ from .registry import CESetup
 
 # cp layout: rates and filament parameters, then per-muscle blocks
 (CP_F, CP_W, CP_K11, CP_K12, CP_K21, CP_K22, CP_J1, CP_J2, CP_JF, CP_KON, CP_KOFF, CP_KCOOP, CP_PS, CP_CA,
- CP_GAMMA, CP_BETA, CP_CONS) = range(17)
-CP_MUS, MB = 17, 2
+ CP_GAMMA, CP_BETA, CP_CONS, CP_QS) = range(18)
+CP_MUS, MB = 18, 2
 M_YOFF, M_KF = range(MB)
 # per-muscle y block
 B_LCE, B_NON, B_Q0, B_Q1, B_Q2, B_DRX = range(6)
@@ -55,6 +55,12 @@ def filament_rates(non, q0, q1, q2, drx, ntot, cp):
 
 
 @njit(cache=True)
+def thin_quasi_steady(q0, ntot, cp):
+    """N_on with dN_on/dt = 0 for given Q0 and N_tot (the root in [Q0, N_tot,eff] of the quadratic of §13.3)."""
+    return B.thin_step(q0, q0, max(ntot, q0), cp[CP_CA], cp[CP_KON], cp[CP_KOFF], cp[CP_KCOOP], 1e12)
+
+
+@njit(cache=True)
 def muscle_rhs(m, t, y, z, lmtc, vmtc, q, mp, cp, ip, dy, w):
     """Muscle m at MTC length lmtc (m), velocity vmtc (m/s), active state q: its DM rates into dy; returns F_SE (N)."""
     base = CP_MUS + MB * m
@@ -64,7 +70,11 @@ def muscle_rhs(m, t, y, z, lmtc, vmtc, q, mp, cp, ip, dy, w):
     lcerel = lce / lce_opt
     non, q0, q1, q2, drx = y[off + B_NON], y[off + B_Q0], y[off + B_Q1], y[off + B_Q2], y[off + B_DRX]
     ntot = B.n_total(q, force_length(lcerel, mp[m, P.MP_WIDTH], ip[P.IP_FL], mp[m, P.MP_FL_FLOOR]))
+    if cp[CP_QS] > 0.5:                 # quasi-steady thin filament: N_on algebraic (kept in y by advance)
+        non = thin_quasi_steady(q0, ntot, cp)
     dnon, dq0, dq1, dq2, ddrx = filament_rates(non, q0, q1, q2, drx, ntot, cp)
+    if cp[CP_QS] > 0.5:
+        dnon = 0.0
     gam = cp[CP_GAMMA]
     fce = kf * (q1 + cp[CP_PS] * q0)
     fse, kse, fpe, kpe = mtc_springs(lmtc, lce, mp, ip, m)
@@ -107,7 +117,17 @@ def rhs(t, y, z, stim, sp, mp, cp, ip, dy, w):
 
 @njit(ADVANCE_SIG, cache=True)
 def advance(t0, y0, t1, y1, z, z_new, stim, sp, mp, cp, ip):
-    """No state between steps: nothing to advance."""
+    """Dynamic thin filament: nothing to do; quasi-steady: store the algebraic N_on of the accepted state in y1."""
+    if cp[CP_QS] > 0.5:
+        lcerel = np.empty(NM)
+        for m in range(NM):
+            lcerel[m] = muscle_lcerel(m, y1, z, mp, cp)
+        wq = np.zeros(80)
+        q = active_state(y1, lcerel, mp, ip, wq)
+        for m in range(NM):
+            off = int(cp[CP_MUS + MB * m + M_YOFF])
+            ntot = B.n_total(q[m], force_length(lcerel[m], mp[m, P.MP_WIDTH], ip[P.IP_FL], mp[m, P.MP_FL_FLOOR]))
+            y1[off + B_NON] = thin_quasi_steady(y1[off + B_Q0], ntot, cp)
     return 0
 
 
@@ -122,6 +142,7 @@ def filament_cp(bc, bp) -> np.ndarray:
     cp[CP_GAMMA] = bp[B.BP_GAMMA]
     cp[CP_BETA] = bc.balance_rate
     cp[CP_CONS] = 1.0 if bc.thick == "conserving" else 0.0
+    cp[CP_QS] = 1.0 if bc.thin == "quasi-steady" else 0.0
     return cp
 
 
@@ -142,13 +163,23 @@ def steady_state(cp) -> np.ndarray:
     return s
 
 
+def _reduced_rates(s4, cp):
+    """Isometric rates of (Q0, Q1, Q2, DRX) at N_tot = 1 with N_on quasi-steady."""
+    non = thin_quasi_steady(s4[0], 1.0, cp)
+    return np.array(filament_rates(non, s4[0], s4[1], s4[2], s4[3], 1.0, cp)[1:])
+
+
 def stable_step(cp, s_iso, margin=2.8):
     """Largest adaptive step [s]: margin / |lambda_max| of the isometric filament Jacobian (DOPRI5 boundary ~3.3)."""
-    jac = np.empty((5, 5))
-    for j in range(5):
-        e = np.zeros(5)
-        e[j] = 1e-7 * max(abs(s_iso[j]), 1e-3)
-        jac[:, j] = (_iso_rates(s_iso + e, cp) - _iso_rates(s_iso - e, cp)) / (2.0 * e[j])
+    quasi = cp[CP_QS] > 0.5
+    s = s_iso[1:] if quasi else s_iso
+    f = (lambda v: _reduced_rates(v, cp)) if quasi else (lambda v: _iso_rates(v, cp))
+    n = s.size
+    jac = np.empty((n, n))
+    for j in range(n):
+        e = np.zeros(n)
+        e[j] = 1e-7 * max(abs(s[j]), 1e-3)
+        jac[:, j] = (f(s + e) - f(s - e)) / (2.0 * e[j])
     return float(margin / np.abs(np.linalg.eigvals(jac)).max())
 
 
