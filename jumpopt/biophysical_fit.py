@@ -28,7 +28,7 @@ def unit_moments(u, f, w, k11, k12, k21, k22, dx):
     """(Phi0, Phi1) of the steady distribution for unit source a = 1 at strain rate u (h/s); h and h^2 units."""
     xs = max(X_SUPPORT, 9.0 * w)
     if u == 0.0:
-        n = int(math.ceil(2.0 * xs / dx))
+        n = math.ceil(2.0 * xs / dx)
         h = 2.0 * xs / n
         p0 = 0.0
         p1 = 0.0
@@ -163,7 +163,10 @@ class BioFit:
     starts: tuple = field(default=(), repr=False)
 
 
-def fit_rates(bp, v_grid=np.linspace(-12.0, 8.0, 41), target=None, ca: float = 31.6227766016838,
+V_GRID = np.linspace(-12.0, 8.0, 41)   # lce_opt/s, the Huxley fit's 41 velocities (A.11)
+
+
+def fit_rates(bp, v_grid=V_GRID, target=None, ca: float = 31.6227766016838,
               free=("f", "k11", "k21", "k22"), starts=DEFAULT_STARTS, base: Rates = Rates(), dx: float = 0.002,
               tol: float = 1e-10) -> BioFit:
     """Fit the free rates (log parameters, scipy least_squares, vertical residuals F(v)/F(0) - Hill(v); A.11)."""
@@ -281,9 +284,12 @@ def _with_pca(fc, pca):
 def fit_hill(curves: dict) -> dict:
     """Hill forms fitted to the curves: F-L parabola, the van Soest & Bobbert F-v (arel, brel, fasympt, slopfac)
     on the normalised F-v, and the Hill equation in Ca on the normalised F-pCa; each with its largest residual."""
-    from scipy.optimize import curve_fit
+    import warnings
+
+    from scipy.optimize import OptimizeWarning, curve_fit
 
     from .crossbridge import hill_fv_target
+    warnings.simplefilter("ignore", OptimizeWarning)      # the covariance is not used
     out = {}
     x, F = np.asarray(curves["fl"]["x"]), np.asarray(curves["fl"]["force"])
     (fmax, x0, width), _ = curve_fit(fl_parabola, x, F, p0=(F.max(), x[np.argmax(F)], 0.6))

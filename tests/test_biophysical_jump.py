@@ -6,9 +6,9 @@ import sys
 
 import numpy as np
 import pytest
+from conftest import CONFIGS
 from scipy.integrate import solve_ivp
 
-from conftest import CONFIGS
 from jumpopt.biophysical_fit import Rates, fit_rates, steady_fv, unit_moments
 from jumpopt.config import MUSCLES, load_config, with_overrides
 from jumpopt.model import biophysical as B
@@ -166,14 +166,14 @@ def test_cli_fit_fv_biophysical():
     res = json.loads(out.stdout)
     assert res["rms"] <= 0.03 and res["free"] == ["f", "k11", "k21", "k22"]
     assert res["f"] == pytest.approx(229.128, rel=1e-4) and res["k12"] == 2.0
-    bad = subprocess.run(cmd[:-1] + ["--free", "f,nope"], capture_output=True, text=True)
+    bad = subprocess.run(cmd[:-1] + ["--free", "f,nope"], capture_output=True, text=True, check=False)
     assert bad.returncode == 2 and "--free" in bad.stderr and "Traceback" not in bad.stderr
 
 
 # ---------------------------------------------------------------------------------------------------
 # the full distribution in the jump (ce_biophysical)
 
-from jumpopt.simulate import ce_biophysical as CF  # noqa: E402
+from jumpopt.simulate import ce_biophysical as CF
 
 BFULL = CONFIGS / "biophysical.toml"
 
@@ -193,7 +193,7 @@ def test_full_discrete_steady_state_is_a_fixed_point(full_config):
     """The bins' isometric state: thin and thick rates 0 and n = a beta/g, so F_XB = a (P1 + ps P0) at N_tot = 1."""
     cp = np.zeros(CF.CP_MUS)
     cp[:18] = CE.filament_cp(full_config.biophysical, CE.load_bp(full_config))
-    k, n, non, drx, fxb, a = CF.discrete_steady(cp, 0.02, 1.5)
+    _k, n, non, drx, fxb, a = CF.discrete_steady(cp, 0.02, 1.5)
     q0 = n.sum() * 0.02
     assert B.thin_rate(non, q0, 1.0, cp[CE.CP_CA], cp[CE.CP_KON], cp[CE.CP_KOFF], cp[CE.CP_KCOOP]) == pytest.approx(
         0.0, abs=1e-9)

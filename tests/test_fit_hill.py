@@ -6,10 +6,10 @@ import sys
 
 import numpy as np
 import pytest
+from biophysical_reference import full_steady, params, run_dm, run_full, thin
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
-from biophysical_reference import full_steady, params, run_dm, run_full, thin
 from jumpopt.biophysical_fit import fit_hill, hill_curves
 from jumpopt.model import biophysical as B
 
@@ -57,7 +57,7 @@ def test_fl_and_fpca_against_the_root_found_steady_state(bp, curves):
             # pCa 6.1 is not steady after 3 s (the root is 0.1446; 0.1445 after 10 s), and the reference root finder
             # does not converge at low calcium: against a 3 s scipy run of the DM, which the full model matches to
             # ~1e-4 F0 in isometric holds (the full-model scipy run is the slow test below)
-            t, f, _ = run_dm(bp, np.array([0.0, 3.0]), np.array([0.0, 0.0]), 10 ** (6 - pca))
+            _t, f, _ = run_dm(bp, np.array([0.0, 3.0]), np.array([0.0, 0.0]), 10 ** (6 - pca))
             assert F == pytest.approx(f[-1], abs=1e-3)
         else:
             assert F == pytest.approx(full_steady(bp, 10 ** (6 - pca))["F"], abs=1e-3)
@@ -84,7 +84,7 @@ def test_fit_hill_forms(curves):
 @pytest.mark.slow
 def test_fpca_61_against_scipy_full(bp, curves):
     """pCa 6.1 after 3 s: the full model against scipy Radau on its bins (analytic Jacobian), 1e-3 F0 (~1 min)."""
-    t, f, _ = run_full(bp, np.array([0.0, 3.0]), np.array([0.0, 0.0]), 10 ** (6 - 6.1), np.arange(-2.0, 11.5, 0.04))
+    _t, f, _ = run_full(bp, np.array([0.0, 3.0]), np.array([0.0, 0.0]), 10 ** (6 - 6.1), np.arange(-2.0, 11.5, 0.04))
     assert curves["fpca"]["force"][2] == pytest.approx(f[-1], abs=1e-3)
 
 

@@ -27,11 +27,41 @@ from ..model import params as P
 from ..model.hill import force_length
 from ..model.tendon import spring_force, spring_stiffness
 from .body import activation_rates, active_state, muscle_geometry, skeleton_rates
-from .ce_biophysical_dm import (CP_CA, CP_CONS, CP_F, CP_GAMMA, CP_J1, CP_J2, CP_JF, CP_K11, CP_K12, CP_K21,
-                                CP_K22, CP_KCOOP, CP_KOFF, CP_KON, CP_PS, CP_W, filament_cp, load_bp)
+from .ce_biophysical_dm import (
+    CP_CA,
+    CP_CONS,
+    CP_F,
+    CP_GAMMA,
+    CP_J1,
+    CP_J2,
+    CP_JF,
+    CP_K11,
+    CP_K12,
+    CP_K21,
+    CP_K22,
+    CP_KCOOP,
+    CP_KOFF,
+    CP_KON,
+    CP_PS,
+    CP_W,
+    filament_cp,
+    load_bp,
+)
 from .ce_huxley_fast import flush, solve_lce
-from .layout import (ADVANCE_SIG, NM, RHS_SIG, ST_OK, ST_WINDOW_OVERFLOW, W_EXTRA, W_FCE, W_FPE, W_FSE, W_LCEREL,
-                     W_VCEREL, Y_WORK)
+from .layout import (
+    ADVANCE_SIG,
+    NM,
+    RHS_SIG,
+    ST_OK,
+    ST_WINDOW_OVERFLOW,
+    W_EXTRA,
+    W_FCE,
+    W_FPE,
+    W_FSE,
+    W_LCEREL,
+    W_VCEREL,
+    Y_WORK,
+)
 from .registry import CESetup
 
 # cp: the filament part of ce_biophysical_dm (18 values), numerics, then per muscle [k_f, lce_init]
@@ -119,14 +149,14 @@ def rhs(t, y, z, stim, sp, mp, cp, ip, dy, w):
 @njit(cache=True)
 def support_indices(shift, dx, xs, kb):
     """Window positions j (k = kb + j) whose bins lie in the support [-xs, xs] of beta at this shift."""
-    return int(math.floor((-xs - shift) / dx)) - kb, int(math.ceil((xs - shift) / dx)) - kb
+    return math.floor((-xs - shift) / dx) - kb, math.ceil((xs - shift) / dx) - kb
 
 
 @njit(cache=True)
 def sweep(n_old, n_new, j0, j1, ja, jb, kb, dx, s0, s1, a_bar, h, max_travel, cp):
     """Advance window bins j0..j1 over a step along x = xi + s, s0 -> s1, source a_bar beta; returns (M0, M1)."""
     f, wd, k11, k12, k21, k22 = cp[CP_F], cp[CP_W], cp[CP_K11], cp[CP_K12], cp[CP_K21], cp[CP_K22]
-    n_sub = max(1, int(math.ceil(abs(s1 - s0) / max_travel)))
+    n_sub = max(1, math.ceil(abs(s1 - s0) / max_travel))
     hs = h / n_sub
     m0 = 0.0
     m1 = 0.0

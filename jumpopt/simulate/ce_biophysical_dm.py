@@ -21,8 +21,26 @@ from numba import njit
 from ..model import biophysical as B
 from ..model import params as P
 from ..model.hill import force_length
-from .body import activation_rates, active_state, mtc_springs, muscle_geometry, skeleton_rates
-from .layout import (ADVANCE_SIG, NM, N_SHARED, RHS_SIG, W_EXTRA, W_FCE, W_FPE, W_FSE, W_LCEREL, W_VCEREL, Y_WORK)
+from .body import (
+    activation_rates,
+    active_state,
+    mtc_springs,
+    muscle_geometry,
+    skeleton_rates,
+)
+from .layout import (
+    ADVANCE_SIG,
+    N_SHARED,
+    NM,
+    RHS_SIG,
+    W_EXTRA,
+    W_FCE,
+    W_FPE,
+    W_FSE,
+    W_LCEREL,
+    W_VCEREL,
+    Y_WORK,
+)
 from .registry import CESetup
 
 # cp layout: rates and filament parameters, then per-muscle blocks
@@ -230,6 +248,7 @@ def summarize(y, z, ce_setup):
 def snapshots(raw, ce_setup):
     """N_on, Q0 and DRX of every muscle at every snapshot step: a DataFrame with t and <state>_<muscle> columns."""
     import pandas as pd
+
     from ..config import MUSCLES
     cols = {"t": raw[:, 0]}
     for k, name in enumerate(("Non", "Q0", "DRX")):
