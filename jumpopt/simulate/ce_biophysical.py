@@ -153,7 +153,7 @@ def support_indices(shift, dx, xs, kb):
 
 
 @njit(cache=True)
-def sweep(n_old, n_new, j0, j1, ja, jb, kb, dx, s0, s1, a_bar, h, max_travel, cp):
+def sweep(n_old, n_new, j0, j1, ja, jb, kb, dx, s0, s1, a_bar, h, max_travel, xs, cp):
     """Advance window bins j0..j1 over a step along x = xi + s, s0 -> s1, source a_bar beta; returns (M0, M1)."""
     f, wd, k11, k12, k21, k22 = cp[CP_F], cp[CP_W], cp[CP_K11], cp[CP_K12], cp[CP_K21], cp[CP_K22]
     n_sub = max(1, math.ceil(abs(s1 - s0) / max_travel))
@@ -166,8 +166,12 @@ def sweep(n_old, n_new, j0, j1, ja, jb, kb, dx, s0, s1, a_bar, h, max_travel, cp
         for i in range(n_sub):
             x = xi + s0 + (i + 0.5) / n_sub * (s1 - s0)
             g = B.detachment(x, k11, k12, k21, k22)
-            inf = a_bar * B.attachment(x, f, wd) / g
-            n = flush(inf + (n - inf) * math.exp(-g * hs))
+            e = math.exp(-g * hs)
+            if abs(x) <= xs:
+                inf = a_bar * B.attachment(x, f, wd) / g
+                n = flush(inf + (n - inf) * e)
+            else:                        # beta is treated as 0 outside the support
+                n = flush(n * e)
         n_new[j] = n
         m0 += n
         m1 += xi * n
@@ -220,7 +224,7 @@ def muscle_advance(m, t0, t1, z, z_new, lmtc, q1, mp, cp, ip):
         if j0 < 0 or j1 > wcap - 1:
             return ST_WINDOW_OVERFLOW
         m0, m1 = sweep(z[b + NH:b + NH + wcap], z_new[b + NH:b + NH + wcap], j0, j1, ja, jb, kb, dx, s0, s1, a_bar,
-                       h, cp[CP_TRAVEL], cp)
+                       h, cp[CP_TRAVEL], xs, cp)
         A, Bc = ce_force_coefficients(kf, gam, ps, lce_opt, lce_init, m0, m1)
         lce1 = solve_lce(lmtc, A, Bc, lse0, kse, lpe0, kpe, lce1, z[b + H_LSE])
         q0e = m0
@@ -236,7 +240,7 @@ def muscle_advance(m, t0, t1, z, z_new, lmtc, q1, mp, cp, ip):
     for j in range(j0, j1 + 1):
         xi = (kb + j) * dx
         n = z_new[b + NH + j]
-        beta = B.attachment(xi + s1, f, wd)
+        beta = B.attachment(xi + s1, f, wd) if abs(xi + s1) <= xs else 0.0
         g = B.detachment(xi + s1, k11, k12, k21, k22)
         sums[0] += beta
         sums[1] += xi * beta
@@ -302,7 +306,7 @@ def discrete_steady(cp, dx, xs):
     from ..biophysical_fit import steady_a
     k = np.arange(int(np.floor(-xs / dx)), int(np.ceil(xs / dx)) + 1)
     xi = k * dx
-    beta = np.array([B.attachment(x, cp[CP_F], cp[CP_W]) for x in xi])
+    beta = np.array([B.attachment(x, cp[CP_F], cp[CP_W]) if abs(x) <= xs else 0.0 for x in xi])
     g = np.array([B.detachment(x, cp[CP_K11], cp[CP_K12], cp[CP_K21], cp[CP_K22]) for x in xi])
     shape = beta / g
     p0, p1 = shape.sum() * dx, (xi * shape).sum() * dx
@@ -333,7 +337,7 @@ def setup(config, arrays, init):
     dx = bc.jump_dx
     k, n1, non1, drx1, fxb1, a_1 = discrete_steady(cp, dx, xs)
     xi = k * dx
-    beta = np.array([B.attachment(x, cp[CP_F], cp[CP_W]) for x in xi])
+    beta = np.array([B.attachment(x, cp[CP_F], cp[CP_W]) if abs(x) <= xs else 0.0 for x in xi])
     g = np.array([B.detachment(x, cp[CP_K11], cp[CP_K12], cp[CP_K21], cp[CP_K22]) for x in xi])
     z = np.zeros(1 + NM * (NH + wcap))
     if k.size > wcap // 2:
