@@ -113,6 +113,8 @@ def _fit_fv_biophysical(args, config, grid) -> int:
     if bad or not free:
         raise JumpoptError(f"--free: expected a comma-separated list of {', '.join(allowed)}, got {args.free!r}")
     bc = config.biophysical
+    if bc.thick != "non-conserving":
+        raise JumpoptError(f"biophysical.thick: the steady F-v fit supports only 'non-conserving', got {bc.thick!r}")
     base = Rates(**{k: getattr(bc, k) for k in allowed})
     bp = load_bp(config)
     fit = fit_rates(bp, v_grid=grid, ca=bc.ca, free=free, base=base)
