@@ -93,10 +93,12 @@ def cmd_fit_fv(args) -> int:
     import numpy as np
 
     from .crossbridge import fit_rates, plot_fv
-    _load(args.config, args.set)  # validates the config; the Hill target uses its defaults (docs/model.md §11.4 (A.11))
+    config = _load(args.config, args.set)  # validates the config; the Hill target uses its defaults (docs/model.md §11.4 (A.11))
     if args.plot:
         require("matplotlib", "--plot")
     grid = np.linspace(args.v_min, args.v_max, args.n_points)
+    if args.ce == "biophysical":
+        return _fit_fv_biophysical(args, config, grid)
     fit = fit_rates(v_grid=grid, eps=args.eps)
     out = {"f1": fit.f1, "g2": fit.g2, "g3": fit.g3, "rms": fit.rms, "eps": fit.eps}
     if args.plot:
@@ -106,6 +108,70 @@ def cmd_fit_fv(args) -> int:
         print(json.dumps(out))
     else:
         print(f"f1 {fit.f1:.1f} 1/s   g2 {fit.g2:.1f} 1/s   g3 {fit.g3:.1f} 1/s   RMS misfit {fit.rms:.4f} F0")
+    return 0
+
+
+def _fit_fv_biophysical(args, config, grid) -> int:
+    """jumpopt fit-fv --ce biophysical: fit the biophysical rates (f, k11, k21, k22 by default) to the Hill F-v."""
+    import dataclasses
+
+    from .biophysical_fit import Rates, fit_rates, plot_fit
+    from .simulate.ce_biophysical_dm import load_bp
+    free = tuple(k.strip() for k in args.free.split(",") if k.strip())
+    allowed = ("f", "w", "k11", "k12", "k21", "k22")
+    bad = [k for k in free if k not in allowed]
+    if bad or not free:
+        raise JumpoptError(f"--free: expected a comma-separated list of {', '.join(allowed)}, got {args.free!r}")
+    bc = config.biophysical
+    if bc.thick != "non-conserving":
+        raise JumpoptError(f"biophysical.thick: the steady F-v fit supports only 'non-conserving', got {bc.thick!r}")
+    base = Rates(**{k: getattr(bc, k) for k in allowed})
+    bp = load_bp(config)
+    fit = fit_rates(bp, v_grid=grid, ca=bc.ca, free=free, base=base)
+    out = dict(dataclasses.asdict(fit.rates), rms=fit.rms, max_abs=fit.max_abs, v_max_abs=fit.v_max_abs,
+               free=list(free))
+    out = {k: float(v) if k != "free" else v for k, v in out.items()}
+    if args.plot:
+        plot_fit(fit, bp, args.plot, ca=bc.ca)
+        out["plot"] = str(args.plot)
+    if args.json:
+        print(json.dumps(out))
+    else:
+        r = fit.rates
+        print(f"f {r.f:.3f} 1/s   w {r.w:.4g} h   k11 {r.k11:.3f} 1/s   k12 {r.k12:.4g} 1/h   k21 {r.k21:.3f} 1/s   "
+              f"k22 {r.k22:.5g} 1/h")
+        print(f"RMS misfit {fit.rms:.4f} F0, largest {fit.max_abs:.4f} F0 at v = {fit.v_max_abs:g} lce_opt/s")
+    return 0
+
+
+def cmd_fit_hill(args) -> int:
+    """jumpopt fit-hill: F-L, steady F-v and F-pCa of a biophysical parameter set, and Hill forms fitted to them."""
+    from .biophysical_fit import curves_table, fit_hill, hill_curves, plot_curves
+    from .io import write_text_atomic
+    from .model.biophysical import load_params
+    bp = load_params(args.params)
+    curves = hill_curves(bp)
+    status = curves.pop("status")
+    hill = fit_hill(curves)
+    if args.out:
+        write_text_atomic(args.out, curves_table(curves).to_csv(index=False))
+    if args.plot:
+        plot_curves(curves, hill, args.plot)
+    if args.json:
+        out = dict(curves, hill=hill)
+        if status != "ok":
+            out["status"] = status
+        print(json.dumps(out))
+    else:
+        h = hill
+        print(f"F-L   parabola fmax {h['fl']['fmax']:.4f} F0, centre {h['fl']['x0']:+.4f} L0, half-width "
+              f"{h['fl']['width']:.4f} L0 (largest residual {h['fl']['max_residual']:.4f} F0)")
+        print(f"F-v   arel {h['fv']['arel']:.4f}, brel {h['fv']['brel']:.4f} L0/s, fasympt {h['fv']['fasympt']:.4f}, "
+              f"slopfac {h['fv']['slopfac']:.4f} (largest residual {h['fv']['max_residual']:.4f})")
+        print(f"F-pCa n {h['fpca']['n']:.3f}, pCa50 {h['fpca']['pca50']:.4f}, floor {h['fpca']['floor']:.4f} "
+              f"(largest residual {h['fpca']['max_residual']:.4f})")
+        if status != "ok":
+            print(f"status {status}")
     return 0
 
 
@@ -321,7 +387,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--v-max", type=float, default=8.0, help="highest velocity (lce_opt/s)")
     p.add_argument("--n-points", type=int, default=41, help="number of velocities")
     _add_set(p)
+    p.add_argument("--ce", choices=("huxley", "biophysical"), default="huxley",
+                   help="CE whose rates are fitted (biophysical: the [biophysical] section's set, steady full model)")
+    p.add_argument("--free", default="f,k11,k21,k22", help="biophysical: the rates to fit (of f, w, k11, k12, k21, k22)")
     p.set_defaults(func=cmd_fit_fv)
+
+    p = sub.add_parser("fit-hill", help="Hill curves (F-L, steady F-v, F-pCa) from a biophysical parameter set")
+    p.add_argument("--params", default="tutorial", help="parameter set: tutorial or a TOML file")
+    p.add_argument("--out", type=Path, help="write the curves as a CSV table (curve, x, force, force_norm)")
+    p.add_argument("--plot", type=Path, help="draw the curves and the fitted Hill forms (PNG)")
+    p.add_argument("--json", action="store_true", help="print the curves and the fitted parameters as JSON")
+    p.set_defaults(func=cmd_fit_hill)
 
     p = sub.add_parser("optimize", help="find the switch times of the highest jump (GA); resumable")
     p.add_argument("config", help="experiment config (TOML) with a [ga] section")

@@ -19,13 +19,13 @@ from pathlib import Path
 
 from ._checks import _choice, _integer, _length, _positive, _probability
 from .errors import ConfigError
-from .model.ce_options import CE_OPTIONS, HuxleyConfig
+from .model.ce_options import CE_OPTIONS, HuxleyConfig, JumpBiophysicalConfig
 from .model.muscles import MUSCLES
 from .model.parameter_sets import DATA_DIR, PARAMETER_SETS, load_parameter_set, parameter_set_path
 
 __all__ = ["Config", "load_config", "from_dict", "with_overrides", "parse_value", "to_dict", "resolved_toml",
            "config_hash", "science_dict", "loads_resolved", "MUSCLES", "P1", "DATA_DIR", "PARAMETER_SETS",
-           "load_parameter_set", "parameter_set_path", "HuxleyConfig"]
+           "load_parameter_set", "parameter_set_path", "HuxleyConfig", "JumpBiophysicalConfig"]
 
 # The Hill config's default pattern P1 (docs/model.md §6, Nelder-Mead optimum of the Hatze variant), s.
 P1 = (0.0556, 0.0500, 0.0, 0.0285, 0.0, 0.0184)
@@ -277,6 +277,7 @@ class Config:
     stimulation: StimulationConfig = field(default_factory=StimulationConfig)
     integrator: IntegratorConfig = field(default_factory=IntegratorConfig)
     huxley: HuxleyConfig = field(default_factory=HuxleyConfig)
+    biophysical: JumpBiophysicalConfig = field(default_factory=JumpBiophysicalConfig)
     ga: GAConfig = field(default_factory=GAConfig)
     run: RunConfig = field(default_factory=RunConfig)
     base_dir: str = field(default=".", metadata={"internal": True})  # folder the config came from

@@ -19,6 +19,8 @@ CE_OPTIONS: dict[str, str | None] = {
     "huxley": "huxley",
     "huxley-dm": "huxley",
     "huxley-fast": "huxley",
+    "biophysical": "biophysical",
+    "biophysical-dm": "biophysical",
 }
 
 
@@ -64,3 +66,46 @@ class HuxleyConfig:
             raise ConfigError(f"{p}.snapshot_every: expected a non-negative integer, got {self.snapshot_every!r}")
         _integer(f"{p}.dm_quadrature", self.dm_quadrature, 2, 64)
         _positive(f"{p}.dm_balance_rate", self.dm_balance_rate, strict=False)
+
+
+@dataclass(frozen=True)
+class JumpBiophysicalConfig:
+    """The biophysical CEs in the jump (docs/model.md §14): parameter file, calcium, the fitted rates, numerics."""
+
+    params: str = "tutorial"          # biophysical parameter set: "tutorial" or a TOML file (relative to the config)
+    ca: float = 31.6227766016838      # uM, constant calcium (pCa 4.5: saturating; the drive is act = q, §14.1)
+    f: float = 88.91                  # 1/s, attachment-rate integral (the tutorial's; configs carry the fitted value)
+    w: float = 1.0 / 6.0              # h, SD of the attachment Gaussian
+    k11: float = 29.24                # 1/s, detachment branch k11 exp(-k12 x)
+    k12: float = 2.0                  # 1/h
+    k21: float = 13.92                # 1/s, detachment branch k21 exp(k22 x)
+    k22: float = 1.258                # 1/h
+    thick: str = "non-conserving"     # thick filament variant (docs/model.md §13.4)
+    thin: str = "dynamic"             # thin filament: "dynamic" (the ODE) or "quasi-steady" (DM only; §14.2)
+    balance_rate: float = 1000.0      # 1/s, drift correction of F_SE = F_CE + F_PE in the velocity constraint
+    snapshot_every: int = 0           # steps between snapshots of N_on, Q0, DRX of every muscle (0: none)
+    # the full distribution (biophysical; docs/model.md §14.3)
+    x_support: float = 1.5            # h, |x| beyond which beta is treated as 0 (at least 9 w is used)
+    jump_dx: float = 0.05             # h, bin width of the full model in the jump
+    jump_max_step: float = 1e-4       # s, largest integrator step of the full model
+    jump_window: int = 4000           # bins, capacity of each muscle's window (more: status window_overflow)
+    jump_drop: float = 1e-12          # bins outside the support below jump_drop * max n leave the window
+    jump_corrector: int = 1           # extra passes of the step update with the corrected end values
+    jump_max_travel: float = 0.3      # h, bins travel at most this far per sub-step of the exact update
+
+    def validate(self, p: str) -> None:
+        """Check ranges."""
+        for name in ("ca", "f", "w", "k11", "k21"):
+            _positive(f"{p}.{name}", getattr(self, name))
+        for name in ("k12", "k22", "balance_rate"):
+            _positive(f"{p}.{name}", getattr(self, name), strict=False)
+        _choice(f"{p}.thick", self.thick, ("non-conserving", "conserving"))
+        _choice(f"{p}.thin", self.thin, ("dynamic", "quasi-steady"))
+        _integer(f"{p}.snapshot_every", self.snapshot_every, 0)
+        for name in ("x_support", "jump_dx", "jump_max_step", "jump_max_travel"):
+            _positive(f"{p}.{name}", getattr(self, name))
+        _positive(f"{p}.jump_drop", self.jump_drop, strict=False)
+        _integer(f"{p}.jump_window", self.jump_window, 64)
+        _integer(f"{p}.jump_corrector", self.jump_corrector, 0, 10)
+        if not self.params:
+            raise ConfigError(f"{p}.params: expected 'tutorial' or a parameter file, got an empty string")
