@@ -117,8 +117,9 @@ def _resume_command(args) -> str:
     argv = ["jumpopt", "optimize", str(args.config)]
     for item in args.set or ():
         argv += ["--set", item]
-    for flag, value in (("--name", args.name), ("--runs-dir", args.runs_dir), ("--executor", args.executor),
-                        ("--workers", args.workers), ("--scheduler", args.scheduler)):
+    for flag, value in (("--optimizer", args.optimizer), ("--seed", args.seed),
+                        ("--max-evaluations", args.max_evaluations), ("--name", args.name),
+                        ("--runs-dir", args.runs_dir), ("--executor", args.executor), ("--workers", args.workers), ("--scheduler", args.scheduler)):
         if value is not None:
             argv += [flag, str(value)]
     if args.no_progress:
@@ -133,9 +134,15 @@ def _print_optimize_summary(summary: dict) -> None:
     print(f"run dir       {summary['run_dir']}  (config_hash {summary['config_hash']})")
     print(f"stopped       {summary['stop_reason']} after {summary['generations']} generations, "
           f"{summary['simulations']} simulations ({summary['cache_hits']} cache hits)")
+    restarts = summary.get("restarts") or []
+    print(f"optimizer     {summary.get('optimizer', 'ga')}" + (f"  ({len(restarts)} restart(s) from a new random mean)"
+                                                              if restarts else ""))
     if best:
         print(f"best height   {best['height']:.6f} m  ({best['status']}, found in generation {best['found_in_generation']})")
         print("switch times  " + "  ".join(f"{m} {best['switch_times'][m]:.4f}" for m in MUSCLES) + "  s")
+        if "switch_times_before_takeoff" in best:
+            print("before t-off  " + "  ".join(f"{m} {best['switch_times_before_takeoff'][m]:.4f}" for m in MUSCLES)
+                  + "  s")
         print(f"take-off      {best['takeoff_time']:.6f} s  (push-off {best['pushoff_from_switch']:.4f} s from the "
               f"first switch, {best['pushoff_from_motion']:.4f} s from motion onset)")
     rate = summary["simulations_per_second"]
@@ -144,13 +151,14 @@ def _print_optimize_summary(summary: dict) -> None:
 
 
 def cmd_optimize(args) -> int:
-    """jumpopt optimize: run (or resume) the GA of a config in its run directory."""
+    """jumpopt optimize: run (or resume) the optimiser of a config in its run directory."""
     from .config import load_config, with_overrides
     from .runner import RunDir, RunInterrupted, optimize, run_path
     config = load_config(args.config)
     overrides = _overrides(args.set)
-    for key, value in (("run.name", args.name), ("run.runs_dir", args.runs_dir), ("run.workers", args.workers),
-                       ("run.scheduler", args.scheduler)):
+    for key, value in (("optimizer.method", args.optimizer), ("optimizer.seed", args.seed),
+                       ("optimizer.max_evaluations", args.max_evaluations), ("run.name", args.name),
+                       ("run.runs_dir", args.runs_dir), ("run.workers", args.workers), ("run.scheduler", args.scheduler)):
         if value is not None:
             overrides[key] = value
     if args.executor is not None:
@@ -180,11 +188,30 @@ def cmd_optimize(args) -> int:
 
 
 def cmd_study(args) -> int:
-    """jumpopt study convergence|accuracy: the cross-bridge solver studies (table + figure)."""
+    """jumpopt study convergence|accuracy|optimizers: the solver and optimiser studies (table + figure)."""
     import pandas as pd
     from .config import load_config
     from . import studies
     out_dir = Path(args.out)
+    if args.study == "optimizers":
+        from .config import with_overrides
+        if args.seeds < 1 or args.max_evaluations < 1:
+            raise JumpoptError(f"--seeds and --max-evaluations: expected positive integers, got {args.seeds} and "
+                               f"{args.max_evaluations}")
+        config = load_config(args.config)
+        overrides = {k: v for k, v in (("run.executor", args.executor), ("run.workers", args.workers)) if v is not None}
+        if overrides:
+            config = with_overrides(config, overrides)
+        def partial(runs):      # after every run: the per-seed table so far (an interrupted study keeps it)
+            studies.save_table(runs, out_dir, "optimizers_runs")
+        summary, runs = studies.optimizer_study(config, seeds=args.seeds, max_evaluations=args.max_evaluations,
+                                                progress=not args.no_progress, on_run=partial)
+        paths = studies.save_study(summary, out_dir, "optimizers", studies.plot_optimizers)
+        runs_path = studies.save_table(runs, out_dir, "optimizers_runs")
+        with pd.option_context("display.width", 200, "display.max_columns", 30, "display.precision", 6):
+            print(summary.to_string(index=False))
+        print(f"table         {paths[0]}\nper seed      {runs_path}\nfigure        {paths[1]}")
+        return 0
     if args.study == "convergence":
         config = load_config(args.config)
         table = studies.convergence_study(config, progress=not args.no_progress)
@@ -232,24 +259,36 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--n-points", type=int, default=41, help="number of velocities")
     p.set_defaults(func=cmd_fit_fv)
 
-    p = sub.add_parser("optimize", help="find the switch times of the highest jump (GA); resumable")
-    p.add_argument("config", help="experiment config (TOML) with a [ga] section")
+    p = sub.add_parser("optimize", help="find the switch times of the highest jump (GA or CMA-ES); resumable")
+    p.add_argument("config", help="experiment config (TOML) with [optimizer] and [ga] or [cma] sections")
+    p.add_argument("--optimizer", choices=("ga", "cma"), help="the optimiser (optimizer.method)")
+    p.add_argument("--seed", type=int, help="the run's seed (optimizer.seed)")
+    p.add_argument("--max-evaluations", type=int, metavar="N", help="simulation budget (optimizer.max_evaluations)")
     p.add_argument("--workers", type=int, help="worker processes (run.workers; 0: all CPUs)")
     p.add_argument("--executor", help="serial, process or dask (run.executor)")
     p.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler address (run.scheduler; implies dask)")
     p.add_argument("--resume", action="store_true", help="continue the run in the run directory")
-    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a config field, e.g. ga.seed=3")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a config field, e.g. ga.population=50")
     p.add_argument("--name", help="run directory name (run.name; default: the config's name)")
     p.add_argument("--runs-dir", help="folder of run directories (run.runs_dir; default: runs)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.set_defaults(func=cmd_optimize)
 
-    p = sub.add_parser("study", help="numerical studies of the cross-bridge solvers")
+    p = sub.add_parser("study", help="numerical studies of the cross-bridge solvers and of the optimisers")
     studies_sub = p.add_subparsers(dest="study", required=True, parser_class=_Parser)
     q = studies_sub.add_parser("convergence", help="reference Huxley solver: one jump against dx and dt")
     q.add_argument("config", help="a config with muscle = 'huxley' (e.g. configs/huxley.toml)")
     q.add_argument("--out", default="runs/studies", help="folder for convergence.parquet and .png")
+    q.add_argument("--no-progress", action="store_true")
+    q.set_defaults(func=cmd_study)
+    q = studies_sub.add_parser("optimizers", help="GA, CMA-ES and differential evolution at equal simulation budgets")
+    q.add_argument("config", help="experiment config (TOML), e.g. configs/hill.toml")
+    q.add_argument("--seeds", type=int, default=5, help="seeds per optimiser (0 .. N-1)")
+    q.add_argument("--max-evaluations", type=int, default=20000, metavar="N", help="simulations per run")
+    q.add_argument("--executor", help="serial, process or dask (run.executor)")
+    q.add_argument("--workers", type=int, help="worker processes (run.workers; 0: all CPUs)")
+    q.add_argument("--out", default="runs/studies", help="folder for optimizers.parquet, optimizers_runs.parquet, .png")
     q.add_argument("--no-progress", action="store_true")
     q.set_defaults(func=cmd_study)
     q = studies_sub.add_parser("accuracy", help="fast CE solvers against the reference on P1, P4, P7 (+ --pattern)")

@@ -105,7 +105,8 @@ class InitialStateConfig:
 
     mode: str = "equilibrium"         # "equilibrium" or "explicit"
     biarticular_force: float = 100.0  # N, SEE force of gas, rec, ham in the 2019 load-sharing rule
-    com_over_toe: bool = False        # solve phi_1 so the COM is over the toe (§7.1 option)
+    com_over_toe: bool = True         # solve phi_1 so the COM is over the toe: a start at rest (§7); false keeps
+                                      # phi_1 of the posture (the "phi0-kept" start, NOT static: -1.69 N m at the toe)
     phi: tuple[float, ...] | None = None     # rad; equilibrium: None = the set's squat posture
     phid: tuple[float, ...] | None = None    # rad/s (explicit only; default 0)
     lcerel: tuple[float, ...] | None = None  # explicit only
@@ -122,8 +123,6 @@ class InitialStateConfig:
             for name in ("phi", "lcerel", "gamma", "stim0"):
                 if getattr(self, name) is None:
                     raise ConfigError(f"{p}.{name}: required when mode = 'explicit'")
-            if self.com_over_toe:
-                raise ConfigError(f"{p}.com_over_toe: only with mode = 'equilibrium'")
         elif any(getattr(self, n) is not None for n in ("phid", "lcerel", "gamma", "stim0")):
             raise ConfigError(f"{p}: phid, lcerel, gamma and stim0 are only used with mode = 'explicit'")
 
@@ -158,12 +157,14 @@ class IntegratorConfig:
     lcerel_max: float = 1.8
     takeoff_detection: bool = True    # test-only switch: False integrates to t_max
     motion_threshold: float = 0.01    # m/s, COM upward speed that starts pushoff_from_motion
+    hold_rest: bool = True            # adaptive, start at rest (model.md §7): held exactly until the first switch
+    h0: float = 1e-5                  # s, adaptive: first step at t = 0 and after every switch time (model.md §8)
 
     def validate(self, p: str) -> None:
         """Check choices and ranges."""
         _choice(f"{p}.method", self.method, ("adaptive", "heun"))
         _choice(f"{p}.switch_mode", self.switch_mode, ("stage", "breakpoint"))
-        for name in ("dt", "rtol", "atol", "h_min", "t_after_last_switch", "motion_threshold"):
+        for name in ("dt", "rtol", "atol", "h_min", "h0", "t_after_last_switch", "motion_threshold"):
             _positive(f"{p}.{name}", getattr(self, name))
         _positive(f"{p}.record_dt", self.record_dt, strict=False)
         if self.max_steps < 1:
@@ -233,13 +234,14 @@ def _probability(path: str, value: float) -> None:
 
 @dataclass(frozen=True)
 class GAConfig:
-    """The genetic algorithm over the six switch times (model.md §9; defaults from tests/test_ga.py).
+    """The genetic algorithm's own settings (model.md §9; defaults from tests/test_ga.py); seed, bounds, budget: [optimizer].
 
-    Budgets: 0 means no limit; at least one of max_generations, max_evaluations, stall_generations
-    must be set. Simulations served from the memo (cache hits) do not count toward max_evaluations.
+    Budgets: 0 means no limit; with method "ga" at least one of ga.max_generations, optimizer.max_evaluations,
+    ga.stall_generations must be set. Simulations served from the memo (cache hits) do not count.
+    The keys seed, max_evaluations, t_lo, t_hi, t_lo_muscles, t_hi_muscles of older configs are read as
+    [optimizer] keys (LEGACY_GA_KEYS).
     """
 
-    seed: int = 0                     # SeedSequence seed of the run's only random stream
     bits: int = 16                    # bits per gene (1..32)
     population: int = 100             # individuals per generation (>= 2)
     coding: str = "gray"              # "gray" (default, see jumpopt/ga/algorithm.py) or "binary" (§9)
@@ -248,25 +250,13 @@ class GAConfig:
     crossover: str = "uniform"        # "uniform" (p = 0.5 per bit), "one_point" or "two_point"
     crossover_rate: float = 0.8       # probability that a pair of parents is crossed (else cloned)
     mutation_rate: float | None = None  # per-bit flip probability; None: 1 / (6 bits)
-    t_lo: float = 0.0                 # s, lower bound of every switch time
-    t_hi: float = 0.5                 # s, upper bound of every switch time
-    t_lo_muscles: tuple[float, ...] | None = None  # s, six lower bounds (sol .. ham); replace t_lo
-    t_hi_muscles: tuple[float, ...] | None = None  # s, six upper bounds (sol .. ham); replace t_hi
     max_generations: int = 1000       # stop after this many generations (0: no limit)
-    max_evaluations: int = 0          # never run more simulations than this (0: no limit)
     stall_generations: int = 200      # stop when the best gained < stall_tol over this many (0: off)
     stall_tol: float = 1e-5           # m, see stall_generations
 
-    def bounds(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
-        """The six lower and six upper switch-time bounds (s)."""
-        lo = self.t_lo_muscles if self.t_lo_muscles is not None else (self.t_lo,) * len(MUSCLES)
-        hi = self.t_hi_muscles if self.t_hi_muscles is not None else (self.t_hi,) * len(MUSCLES)
-        return tuple(lo), tuple(hi)
-
     def validate(self, p: str) -> None:
-        """Check ranges, choices, bounds and that some stopping rule is set."""
+        """Check ranges and choices (the stopping rules are checked with [optimizer] in Config.validate)."""
         from .ga import CODINGS, CROSSOVERS  # late import, like the CE registry
-        _integer(f"{p}.seed", self.seed, 0)
         _integer(f"{p}.bits", self.bits, 1, 32)
         _integer(f"{p}.population", self.population, 2)
         _choice(f"{p}.coding", self.coding, CODINGS)
@@ -276,6 +266,39 @@ class GAConfig:
         _probability(f"{p}.crossover_rate", self.crossover_rate)
         if self.mutation_rate is not None:
             _probability(f"{p}.mutation_rate", self.mutation_rate)
+        for name in ("max_generations", "stall_generations"):
+            _integer(f"{p}.{name}", getattr(self, name), 0)
+        _positive(f"{p}.stall_tol", self.stall_tol, strict=False)
+
+
+OPTIMIZERS = ("ga", "cma")
+# keys that older configs had in [ga] and that are now [optimizer] keys (read there, migrated on load)
+LEGACY_GA_KEYS = ("seed", "max_evaluations", "t_lo", "t_hi", "t_lo_muscles", "t_hi_muscles")
+
+
+@dataclass(frozen=True)
+class OptimizerConfig:
+    """Which optimiser searches the six switch times, with its seed, simulation budget and bounds (model.md §9)."""
+
+    method: str = "ga"                # "ga" (the 16-bit GA, [ga]) or "cma" (CMA-ES of the cma package, [cma])
+    seed: int = 0                     # seed of the run's random streams
+    max_evaluations: int = 0          # never run more simulations than this (0: no limit; cache hits are free)
+    t_lo: float = 0.0                 # s, lower bound of every switch time
+    t_hi: float = 0.5                 # s, upper bound of every switch time
+    t_lo_muscles: tuple[float, ...] | None = None  # s, six lower bounds (sol .. ham); replace t_lo
+    t_hi_muscles: tuple[float, ...] | None = None  # s, six upper bounds (sol .. ham); replace t_hi
+
+    def bounds(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        """The six lower and six upper switch-time bounds (s)."""
+        lo = self.t_lo_muscles if self.t_lo_muscles is not None else (self.t_lo,) * len(MUSCLES)
+        hi = self.t_hi_muscles if self.t_hi_muscles is not None else (self.t_hi,) * len(MUSCLES)
+        return tuple(lo), tuple(hi)
+
+    def validate(self, p: str) -> None:
+        """Check the method, seed, budget and bounds."""
+        _choice(f"{p}.method", self.method, OPTIMIZERS)
+        _integer(f"{p}.seed", self.seed, 0)
+        _integer(f"{p}.max_evaluations", self.max_evaluations, 0)
         for name in ("t_lo", "t_hi"):
             if not math.isfinite(getattr(self, name)):
                 raise ConfigError(f"{p}.{name}: expected a finite number, got {getattr(self, name)!r}")
@@ -289,12 +312,25 @@ class GAConfig:
                 names = ("t_lo" if self.t_lo_muscles is None else "t_lo_muscles",
                          "t_hi" if self.t_hi_muscles is None else "t_hi_muscles")
                 raise ConfigError(f"{p}.{names[0]}/{names[1]}: expected t_lo < t_hi, got {a!r} >= {b!r} ({m})")
-        for name in ("max_generations", "max_evaluations", "stall_generations"):
-            _integer(f"{p}.{name}", getattr(self, name), 0)
-        _positive(f"{p}.stall_tol", self.stall_tol, strict=False)
-        if not (self.max_generations or self.max_evaluations or self.stall_generations):
-            raise ConfigError(f"{p}.max_generations/max_evaluations/stall_generations: "
-                              "expected at least one stopping rule (all are 0)")
+
+
+@dataclass(frozen=True)
+class CMAConfig:
+    """CMA-ES (Hansen & Ostermeier 2001; the cma package, ask/tell) over the six switch times (model.md §9.4)."""
+
+    sigma0: float = 0.1               # s, initial step size of every (re)start
+    popsize: int = 0                  # candidates per generation; 0: the package default 4 + 3 ln 6 -> 9
+    tolfun: float = 1e-11             # m, restart when the recent heights span less (the package's tolfun)
+    tolx: float = 1e-11               # s, restart when the steps are this small (the package's tolx)
+    max_generations: int = 0          # stop after this many generations over all restarts (0: no limit)
+
+    def validate(self, p: str) -> None:
+        """Check ranges."""
+        for name in ("sigma0", "tolfun", "tolx"):
+            _positive(f"{p}.{name}", getattr(self, name))
+        if self.popsize != 0:
+            _integer(f"{p}.popsize", self.popsize, 2)
+        _integer(f"{p}.max_generations", self.max_generations, 0)
 
 
 EXECUTORS = ("serial", "process", "dask")
@@ -331,7 +367,7 @@ class RunConfig:
 
 @dataclass(frozen=True)
 class Config:
-    """A whole experiment: model, start, stimulation, integrator, CE options, GA and run (execution) sections."""
+    """A whole experiment: model, start, stimulation, integrator, CE options, optimiser, GA, CMA-ES and run sections."""
 
     name: str = "jump"
     description: str = ""
@@ -341,7 +377,9 @@ class Config:
     stimulation: StimulationConfig = field(default_factory=StimulationConfig)
     integrator: IntegratorConfig = field(default_factory=IntegratorConfig)
     huxley: HuxleyConfig = field(default_factory=HuxleyConfig)
+    optimizer: OptimizerConfig = field(default_factory=OptimizerConfig)
     ga: GAConfig = field(default_factory=GAConfig)
+    cma: CMAConfig = field(default_factory=CMAConfig)
     run: RunConfig = field(default_factory=RunConfig)
     base_dir: str = field(default=".", metadata={"internal": True})  # folder the config came from
 
@@ -352,6 +390,13 @@ class Config:
             if dataclasses.is_dataclass(value):
                 value.validate(f.name)
         parameter_set_path(self)  # raises when the set is unknown or missing
+        o = self.optimizer
+        if o.method == "ga" and not (self.ga.max_generations or o.max_evaluations or self.ga.stall_generations):
+            raise ConfigError("ga.max_generations/optimizer.max_evaluations/ga.stall_generations: "
+                              "expected at least one stopping rule (all are 0)")
+        if o.method == "cma" and not (o.max_evaluations or self.cma.max_generations):
+            raise ConfigError("optimizer.max_evaluations/cma.max_generations: expected at least one stopping rule "
+                              "(both are 0)")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -417,9 +462,27 @@ def _build(cls, data: dict, path: str):
     return cls(**kwargs)
 
 
+def migrate_legacy(data: dict) -> dict:
+    """Move the LEGACY_GA_KEYS of an older [ga] section to [optimizer] (an error when both give one)."""
+    ga = data.get("ga")
+    if not isinstance(ga, dict) or not any(k in ga for k in LEGACY_GA_KEYS):
+        return data
+    data = {**data, "ga": dict(ga)}
+    opt = data["optimizer"] = dict(data.get("optimizer") or {}) if isinstance(data.get("optimizer", {}), dict) \
+        else data["optimizer"]
+    if not isinstance(opt, dict):
+        return data
+    for key in LEGACY_GA_KEYS:
+        if key in data["ga"]:
+            if key in opt:
+                raise ConfigError(f"ga.{key}: also given as optimizer.{key}; keep only optimizer.{key}")
+            opt[key] = data["ga"].pop(key)
+    return data
+
+
 def from_dict(data: dict, base_dir: str | Path = ".") -> Config:
-    """Build and validate a Config from a plain dict (as read from TOML)."""
-    config = dataclasses.replace(_build(Config, data, ""), base_dir=str(base_dir))
+    """Build and validate a Config from a plain dict (as read from TOML; older [ga] keys migrated)."""
+    config = dataclasses.replace(_build(Config, migrate_legacy(data), ""), base_dir=str(base_dir))
     config.validate()
     return config
 
@@ -471,6 +534,8 @@ def with_overrides(config: Config, overrides: dict) -> Config:
     """A copy of config with dotted keys replaced, e.g. {"integrator.dt": 1e-6}; validated."""
     data = to_dict(config)
     for key, value in overrides.items():
+        if key.startswith("ga.") and key[3:] in LEGACY_GA_KEYS:
+            key = "optimizer." + key[3:]        # an older name of an [optimizer] key
         parts = key.split(".")
         node = data
         for part in parts[:-1]:

@@ -126,6 +126,12 @@ def explicit_state(config: Config, arrays: P.ModelArrays) -> InitialState:
     return InitialState(phi, phid, lcerel, gamma, np.array(ic.stim0, float), q, fse)
 
 
+def is_static(config: Config) -> bool:
+    """True for the start at rest (equilibrium with the COM over the toe, §7); False for phi0 kept or explicit."""
+    ic = config.initial_state
+    return ic.mode == "equilibrium" and ic.com_over_toe
+
+
 def initial_state(config: Config, arrays: P.ModelArrays) -> InitialState:
     """The configured start: equilibrium or explicit."""
     if config.initial_state.mode == "explicit":

@@ -1,10 +1,12 @@
-"""Numerical studies of the cross-bridge solvers: grid/step convergence and accuracy against the reference.
+"""Numerical studies: the cross-bridge solvers (grid/step convergence, accuracy) and the optimisers (equal budgets).
 
 - `convergence_study`: one jump of a Huxley config at several bin widths dx and Heun steps dt
   (the 2019 paper's "the number of bins could not be reduced by more than a factor 5" question).
 - `accuracy_study`: each fast CE solver against the converged reference solver on a set of
   patterns: height, take-off time, max and RMS |dF_SE|/Fmax per muscle.
-Both return pandas DataFrames; `save_study` writes the table (parquet, atomically) and a figure.
+- `optimizer_study`: the best height against the number of simulations for the GA (paper settings),
+  CMA-ES and scipy's differential_evolution at equal budgets, median and range over seeds.
+All return pandas DataFrames; `save_study` writes the table (parquet, atomically) and a figure.
 """
 from __future__ import annotations
 
@@ -143,7 +145,143 @@ def save_study(table: pd.DataFrame, out_dir, name: str, plot) -> tuple[Path, Pat
     return table_path, plot(table, out_dir / f"{name}.png")
 
 
+def save_table(table: pd.DataFrame, out_dir, name: str) -> Path:
+    """Write <out_dir>/<name>.parquet (atomically)."""
+    from .io import write_parquet_atomic
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    return write_parquet_atomic(out_dir / f"{name}.parquet", table)
+
+
 def load_solver_configs(paths) -> dict[str, Config]:
     """Configs by their CE model name."""
     configs = [load_config(p) for p in paths]
     return {c.model.muscle: c for c in configs}
+
+
+# ---------------------------------------------------------------------------------------------
+# optimisers at equal budgets
+
+OPTIMIZER_CHECKPOINTS = (1000, 2000, 5000, 10000, 20000)   # simulations at which the best is reported
+STUDIED_OPTIMIZERS = ("ga", "cma", "de")
+
+
+class _BudgetSpent(Exception):
+    """Raised inside differential_evolution's objective once the budget is spent."""
+
+
+class _Trace:
+    """An optimiser's evaluate: switch times (n, 6) -> heights through the pool, every height kept in order."""
+
+    def __init__(self, pool, budget: int):
+        self.pool, self.budget, self.heights = pool, budget, []
+
+    def __call__(self, x) -> list[float]:
+        rows = [tuple(float(t) for t in row) for row in np.asarray(x, float)]
+        heights = [r["fitness"] for r in self.pool.map(rows)]
+        self.heights.extend(heights)
+        return heights
+
+    def best_at(self, counts) -> list[float]:
+        """Best height after at most each count of simulations (a generation that does not fit is not run)."""
+        best = np.maximum.accumulate(np.asarray(self.heights, float)) if self.heights else np.array([])
+        return [float(best[min(n, best.size) - 1]) if best.size and n > 0 else float("nan") for n in counts]
+
+
+def _run_de(config: Config, seed: int, trace: _Trace) -> None:
+    """scipy's differential_evolution (popsize 15, no polish, deferred updating), stopped at the budget."""
+    from scipy.optimize import differential_evolution
+    lo, hi = config.optimizer.bounds()
+
+    def objective(X):                                        # vectorized: X is (6, S)
+        left = trace.budget - len(trace.heights)
+        if left <= 0:
+            raise _BudgetSpent
+        X = np.asarray(X, float).T
+        heights = trace(X[:left])
+        if len(heights) < len(X):
+            raise _BudgetSpent
+        return -np.asarray(heights)
+
+    try:
+        differential_evolution(objective, list(zip(lo, hi)), popsize=15, tol=0.0, maxiter=10**9, polish=False,
+                               rng=np.random.default_rng(seed), vectorized=True, updating="deferred")
+    except _BudgetSpent:
+        pass
+
+
+def _run_optimizer(method: str, config: Config, seed: int, trace: _Trace) -> None:
+    """One run of the GA at the paper's settings ([ga] defaults), CMA-ES ([cma]) or DE, until the budget."""
+    from .ga import GeneticAlgorithm, run as run_controller
+    from .ga.cmaes import CMAES
+    lo, hi = config.optimizer.bounds()
+    if method == "de":
+        _run_de(config, seed, trace)
+        return
+    if method == "ga":
+        from .config import GAConfig
+        g = GAConfig()                     # the paper's settings: population 100, 16 bits (model.md §9)
+        opt = GeneticAlgorithm(lo, hi, seed=seed, bits=g.bits, population_size=g.population, coding=g.coding,
+                               n_elite=g.n_elite, tournament_size=g.tournament_size, crossover=g.crossover,
+                               crossover_rate=g.crossover_rate, mutation_rate=g.mutation_rate)
+    else:
+        c = config.cma
+        opt = CMAES(lo, hi, seed=seed, sigma0=c.sigma0, popsize=c.popsize, tolfun=c.tolfun, tolx=c.tolx)
+    run_controller(opt, trace, max_evaluations=trace.budget)
+
+
+def summarize_optimizer_runs(runs: pd.DataFrame) -> pd.DataFrame:
+    """Median, min and max over seeds of the best height per method and simulation count."""
+    return (runs.groupby(["method", "simulations"], sort=False)["best"]
+            .agg(median="median", min="min", max="max", seeds="count").reset_index())
+
+
+def optimizer_study(config: Config, seeds=5, max_evaluations: int = 20000, methods=STUDIED_OPTIMIZERS,
+                    checkpoints=None, executor=None, progress: bool = True,
+                    on_run=None) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Best height against simulations for the GA, CMA-ES and DE at equal budgets: (summary, per-seed runs).
+
+    Seed-major order (every method of seed 0, then of seed 1, ...); on_run(runs so far) after each run.
+    """
+    from .runner.evaluator import Evaluator
+    from .runner.executors import pool_from_config
+    counts = sorted({n for n in (checkpoints or OPTIMIZER_CHECKPOINTS) if n <= max_evaluations} | {max_evaluations})
+    seed_list = list(range(seeds)) if isinstance(seeds, int) else list(seeds)
+    pool = pool_from_config(Evaluator(config), config.run, executor)
+    rows = []
+    try:
+        for seed, method in _progress([(s, m) for s in seed_list for m in methods], progress, "optimizers"):
+            trace = _Trace(pool, max_evaluations)
+            t0 = time.perf_counter()
+            _run_optimizer(method, config, seed, trace)
+            seconds = time.perf_counter() - t0
+            for n, best in zip(counts, trace.best_at(counts)):
+                rows.append({"method": method, "seed": seed, "simulations": n, "best": best,
+                             "simulations_run": len(trace.heights), "seconds": seconds})
+            if on_run is not None:
+                on_run(pd.DataFrame(rows))
+    finally:
+        pool.close()
+    runs = pd.DataFrame(rows)
+    return summarize_optimizer_runs(runs), runs
+
+
+def plot_optimizers(summary: pd.DataFrame, path) -> Path:
+    """Median best height (line) and range over seeds (band) against simulations, one colour per method."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    names = {"ga": "GA (paper settings)", "cma": "CMA-ES", "de": "differential evolution"}
+    for method, t in summary.groupby("method", sort=False):
+        line, = ax.plot(t["simulations"], t["median"], "o-", label=names.get(method, method))
+        ax.fill_between(t["simulations"], t["min"], t["max"], color=line.get_color(), alpha=0.2)
+    ax.set_xscale("log")
+    ax.set_xlabel("simulations")
+    ax.set_ylabel("best jump height (m)")
+    ax.legend()
+    ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return Path(path)

@@ -8,12 +8,20 @@ from jumpopt.simulate import Simulator
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ROOT / "configs"
+# The phi0-kept start (docs/model.md §7: not static). The accuracy tests' numbers were derived for it before the
+# shipped configs moved to the start at rest, so they set it explicitly.
+PHI0_KEPT = {"initial_state.com_over_toe": False}
+
+
+def load_phi0(path):
+    """A shipped config with the phi0-kept start (PHI0_KEPT)."""
+    return with_overrides(load_config(path), PHI0_KEPT)
 
 
 @pytest.fixture(scope="session")
 def hill_config():
-    """configs/hill.toml."""
-    return load_config(CONFIGS / "hill.toml")
+    """configs/hill.toml with the phi0-kept start (PHI0_KEPT)."""
+    return load_phi0(CONFIGS / "hill.toml")
 
 
 @pytest.fixture(scope="session")
@@ -47,7 +55,7 @@ def huxley_reference():
         key = tuple(T)
         if key not in cache:
             if "sim" not in sim:
-                sim["sim"] = Simulator(load_config(CONFIGS / "huxley.toml"))
+                sim["sim"] = Simulator(load_phi0(CONFIGS / "huxley.toml"))
             cache[key] = sim["sim"].run(list(T))
         return cache[key]
 

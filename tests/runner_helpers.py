@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from jumpopt.config import load_config, with_overrides
+from jumpopt.config import LEGACY_GA_KEYS, load_config, with_overrides
 from jumpopt.runner import GENERATION_TIMING_COLUMNS, TIMING_COLUMNS, Evaluator
 from jumpopt.runner.rundir import RunDir
 
@@ -20,7 +20,7 @@ HILL = ROOT / "configs" / "hill.toml"
 
 # A tiny GA: 12 individuals, 6 generations (about 60 simulations, a few seconds serially).
 TINY = {"ga.population": 12, "ga.n_elite": 2, "ga.max_generations": 6, "ga.stall_generations": 0,
-        "ga.seed": 7, "run.progress": False, "run.executor": "serial"}
+        "optimizer.seed": 7, "run.progress": False, "run.executor": "serial"}
 
 
 def tiny_config(runs_dir, name="tiny", **overrides):
@@ -31,10 +31,13 @@ def tiny_config(runs_dir, name="tiny", **overrides):
 
 
 def tiny_toml(path, **ga) -> Path:
-    """A TOML file with configs/hill.toml's content and a tiny [ga] section (ga overrides by keyword)."""
+    """configs/hill.toml's model sections with a tiny [ga] (overrides by keyword; seed and bounds to [optimizer])."""
     values = {"population": 12, "n_elite": 2, "max_generations": 6, "stall_generations": 0, "seed": 7}
     values.update(ga)
-    text = HILL.read_text() + "\n[ga]\n" + "".join(f"{k} = {json.dumps(v)}\n" for k, v in values.items())
+    opt = {k: values.pop(k) for k in LEGACY_GA_KEYS if k in values}
+    text = (HILL.read_text().split("\n[optimizer]")[0] + "\n[optimizer]\n"
+            + "".join(f"{k} = {json.dumps(v)}\n" for k, v in opt.items())
+            + "\n[ga]\n" + "".join(f"{k} = {json.dumps(v)}\n" for k, v in values.items()))
     path = Path(path)
     path.write_text(text)
     return path
@@ -51,8 +54,21 @@ def run_state(path) -> dict:
     ck = rd.read_checkpoint()
     best = rd.read_best()
     return {"evaluations": deterministic(rd.read_evaluations()), "generations": deterministic(rd.read_generations()),
-            "ga": ck["ga"], "controller": ck["controller"], "memo_size": ck["memo_size"],
+            "ga": ck.get("ga"), "cma": cma_state(ck), "controller": ck["controller"], "memo_size": ck["memo_size"],
             "stop_reason": ck["stop_reason"], "best": best}
+
+
+def cma_state(ck: dict):
+    """The deterministic part of a checkpoint's CMA-ES state (the strategy's timers are wall time), or None."""
+    if "cma" not in ck:
+        return None
+    import base64
+    import pickle
+    st = pickle.loads(base64.b64decode(ck["cma"]))
+    es = st["es"]
+    return {"mean": es.mean.tolist(), "sigma": float(es.sigma), "C": es.C.tolist() if hasattr(es.C, "tolist") else None,
+            "countiter": es.countiter, "countevals": es.countevals, "randn": es.opts["randn"].rs.get_state()[1].tolist(),
+            "rng": st["rng"], "generation": st["generation"], "best": st["best"], "restarts": st["restarts"]}
 
 
 def assert_same_run(a, b) -> None:

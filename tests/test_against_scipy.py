@@ -23,6 +23,7 @@ import pytest
 
 from jumpopt.config import load_config, with_overrides
 
+from conftest import PHI0_KEPT
 from reference_model import (MUSCLES, build_model, cached_reference, evaluate, initial_state,
                              jumpopt_run, reference_jump, trajectory)
 
@@ -49,7 +50,7 @@ TOL_T_HEUN, TOL_H_HEUN = 5e-6, 1e-5
 @pytest.fixture(scope="module")
 def cfg():
     from pathlib import Path
-    return load_config(Path(__file__).resolve().parents[1] / CONFIG_PATH)
+    return with_overrides(load_config(Path(__file__).resolve().parents[1] / CONFIG_PATH), PHI0_KEPT)   # phi0-kept start (conftest)
 
 
 def ref(cfg, name):

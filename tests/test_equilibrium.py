@@ -19,9 +19,10 @@ def printed(actual, expected, decimals):
 
 
 def set_b_equilibrium(wong_config):
-    """configs/wong2016.toml turned into an equilibrium start at fi22."""
+    """configs/wong2016.toml turned into an equilibrium start at fi22 (phi0 kept: the §7.3 numbers are for it)."""
     over = {f"initial_state.{k}": None for k in EXPLICIT_KEYS}
     over["initial_state.mode"] = "equilibrium"
+    over["initial_state.com_over_toe"] = False
     return with_overrides(wong_config, over)
 
 

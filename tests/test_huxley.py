@@ -14,7 +14,7 @@ from jumpopt.model.hill import force_length
 from jumpopt.simulate import Simulator, ce_huxley
 from jumpopt.simulate import layout as L
 
-from conftest import CONFIGS
+from conftest import CONFIGS, load_phi0
 
 FMAX = np.array([8000, 4000, 9000, 3000, 5000, 4000.0])
 
@@ -22,7 +22,7 @@ FMAX = np.array([8000, 4000, 9000, 3000, 5000, 4000.0])
 @pytest.fixture(scope="module")
 def huxley_config():
     """configs/huxley.toml."""
-    return load_config(CONFIGS / "huxley.toml")
+    return load_phi0(CONFIGS / "huxley.toml")
 
 
 @pytest.fixture(scope="module")
@@ -108,7 +108,7 @@ def test_detachment_normalisation_is_dx_independent(p1_run, huxley_config):
 
 def _run_random(T):
     """Worker: one reference Huxley jump."""
-    r = Simulator(load_config(CONFIGS / "huxley.toml")).run(T, record=False)
+    r = Simulator(load_phi0(CONFIGS / "huxley.toml")).run(T, record=False)
     return r.height, int(r.status), r.takeoff_time, sum(r.extras["detach_total"])
 
 

@@ -15,7 +15,7 @@ from jumpopt.model.huxley import n_iso, rate_f, rate_g
 from jumpopt.simulate import Simulator, ce_huxley_dm
 from jumpopt.simulate import layout as L
 
-from conftest import CONFIGS
+from conftest import CONFIGS, load_phi0
 
 FMAX = np.array([8000, 4000, 9000, 3000, 5000, 4000.0])
 P1 = [0.0556, 0.05, 0.0, 0.0285, 0.0, 0.0184]
@@ -26,7 +26,7 @@ PIECES = [(-np.inf, -0.05), (-0.05, 0.05), (0.05, 0.95), (0.95, 1.05), (1.05, np
 @pytest.fixture(scope="module")
 def dm_config():
     """configs/huxley-dm.toml."""
-    return load_config(CONFIGS / "huxley-dm.toml")
+    return load_phi0(CONFIGS / "huxley-dm.toml")
 
 
 @pytest.fixture(scope="module")
@@ -234,7 +234,7 @@ def test_force_velocity_sign(dm_fv):
 @pytest.fixture(scope="module")
 def p1_pair(dm_sim):
     """P1 with huxley-dm and with the reference (configs/huxley.toml, ~10 s)."""
-    ref = Simulator(load_config(CONFIGS / "huxley.toml")).run(P1)
+    ref = Simulator(load_phi0(CONFIGS / "huxley.toml")).run(P1)
     return dm_sim.run(P1), ref
 
 

@@ -11,7 +11,7 @@ from jumpopt.crossbridge import constant_velocity_force_fast, steady_fv
 from jumpopt.simulate import Simulator, ce_huxley_fast as F
 from jumpopt.simulate import layout as L
 
-from conftest import CONFIGS
+from conftest import CONFIGS, load_phi0
 
 FMAX = np.array([8000, 4000, 9000, 3000, 5000, 4000.0])
 P1 = (0.0556, 0.05, 0.0, 0.0285, 0.0, 0.0184)
@@ -20,7 +20,7 @@ P1 = (0.0556, 0.05, 0.0, 0.0285, 0.0, 0.0184)
 @pytest.fixture(scope="module")
 def fast_config():
     """configs/huxley-fast.toml."""
-    return load_config(CONFIGS / "huxley-fast.toml")
+    return load_phi0(CONFIGS / "huxley-fast.toml")
 
 
 def max_force_error(a, b):
@@ -99,7 +99,7 @@ def test_self_convergence(fast_config):
 
 def _random(chunk):
     """Worker: simulate a chunk of random patterns with huxley-fast."""
-    sim = Simulator(load_config(CONFIGS / "huxley-fast.toml"))
+    sim = Simulator(load_phi0(CONFIGS / "huxley-fast.toml"))
     out = []
     for T in chunk:
         r = sim.run(T, record=False)

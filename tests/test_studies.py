@@ -6,12 +6,12 @@ from jumpopt.config import load_config, with_overrides
 from jumpopt.errors import ConfigError
 from jumpopt.studies import accuracy_study, convergence_study, plot_accuracy, plot_convergence, save_study
 
-from conftest import CONFIGS
+from conftest import CONFIGS, load_phi0
 
 
 def test_convergence_study_small(tmp_path):
     """On a coarse grid the height error against the finest run shrinks with dx and with dt; files written."""
-    cfg = with_overrides(load_config(CONFIGS / "huxley.toml"), {"huxley.dx": 0.05})
+    cfg = with_overrides(load_phi0(CONFIGS / "huxley.toml"), {"huxley.dx": 0.05})
     table = convergence_study(cfg, dxs=(0.025, 0.05, 0.1), dts=(5e-6, 1e-5, 2e-5), progress=False)
     dx = table[table.study == "dx"].sort_values("dx")
     dt = table[table.study == "dt"].sort_values("dt")
@@ -27,13 +27,13 @@ def test_convergence_study_small(tmp_path):
 def test_convergence_study_needs_the_reference_model():
     """Only the reference Huxley CE has a bin grid to refine."""
     with pytest.raises(ConfigError, match="model.muscle"):
-        convergence_study(load_config(CONFIGS / "hill.toml"))
+        convergence_study(load_phi0(CONFIGS / "hill.toml"))
 
 
 def test_accuracy_study_fast_vs_coarse_reference(tmp_path):
     """huxley-fast against a (coarse, quick) reference: the columns the harness reports, errors small."""
-    ref = with_overrides(load_config(CONFIGS / "huxley.toml"), {"huxley.dx": 0.02})
-    fast = load_config(CONFIGS / "huxley-fast.toml")
+    ref = with_overrides(load_phi0(CONFIGS / "huxley.toml"), {"huxley.dx": 0.02})
+    fast = load_phi0(CONFIGS / "huxley-fast.toml")
     table = accuracy_study(ref, {"huxley-fast": fast}, patterns={"P1": (0.0556, 0.05, 0.0, 0.0285, 0.0, 0.0184)},
                            progress=False)
     row = table.iloc[0]
@@ -46,7 +46,7 @@ def test_accuracy_study_fast_vs_coarse_reference(tmp_path):
 
 def test_unstable_step_is_reported_not_a_false_takeoff():
     """Heun at dt = 1e-4 is unstable for the reference scheme: status diverged, not an 'ok' from garbage."""
-    cfg = with_overrides(load_config(CONFIGS / "huxley.toml"), {"huxley.dx": 0.05, "integrator.dt": 1e-4})
+    cfg = with_overrides(load_phi0(CONFIGS / "huxley.toml"), {"huxley.dx": 0.05, "integrator.dt": 1e-4})
     from jumpopt.simulate import Simulator
     res = Simulator(cfg).run(record=False)
     assert str(res.status) == "diverged"

@@ -1,15 +1,20 @@
-"""`optimize`: the GA of a config, evaluated on an executor, logged to its run directory, resumable.
+"""`optimize`: the optimiser of a config (GA or CMA-ES), evaluated on an executor, logged to its run directory,
+resumable.
 
-Glue only: the GA (`jumpopt.ga`) knows nothing of muscles, the evaluator nothing of bits, the
+Glue only: the optimisers (`jumpopt.ga`, `jumpopt.ga.cmaes`) know nothing of muscles, the evaluator nothing of bits, the
 executor nothing of either; this module connects them and hands every write to `RunDir`.
 
-Resume: the checkpoint restores the GA (population, best, bit-generator state) and the controller
+Resume: the checkpoint restores the GA (population, best, bit-generator state) or the CMA-ES (a pickle of the
+strategy and its random states, loaded only after the checkpoint's config hash matched the run's and the
+pickle's recorded sha256 matched) and the controller
 state (counters, best history); the memo and the per-genome diagnostics are rebuilt from the
 committed evaluation files. `jumpopt.ga.run` is then called with the same arguments, so every later
 generation, log row and stop is the same as in an uninterrupted run.
 """
 from __future__ import annotations
 
+import base64
+import hashlib
 import math
 import sys
 import time
@@ -21,6 +26,8 @@ import pandas as pd
 from ..config import MUSCLES, Config, config_hash, load_config
 from ..errors import RunDirError
 from ..ga import ControllerState, GeneticAlgorithm, genome_keys, run as run_ga
+from ..ga.cmaes import CMAES
+from ..simulate.result import relative_switch_times
 from .evaluator import RESULT_FIELDS, Evaluator
 from .executors import Pool, pool_from_config
 from .rundir import (CHECKPOINT_VERSION, EVALUATION_COLUMNS, GENERATION_COLUMNS, GENERATION_TIMING_COLUMNS,
@@ -39,31 +46,57 @@ class RunInterrupted(KeyboardInterrupt):
 
 
 def make_ga(config: Config) -> GeneticAlgorithm:
-    """A fresh GA of the config's [ga] section over the six switch-time bounds."""
-    g = config.ga
-    lo, hi = g.bounds()
-    return GeneticAlgorithm(lo, hi, seed=g.seed, bits=g.bits, population_size=g.population, coding=g.coding,
+    """A fresh GA of the config's [ga] section over the [optimizer] seed and switch-time bounds."""
+    g, o = config.ga, config.optimizer
+    lo, hi = o.bounds()
+    return GeneticAlgorithm(lo, hi, seed=o.seed, bits=g.bits, population_size=g.population, coding=g.coding,
                             n_elite=g.n_elite, tournament_size=g.tournament_size, crossover=g.crossover,
                             crossover_rate=g.crossover_rate, mutation_rate=g.mutation_rate)
 
 
+def make_optimizer(config: Config):
+    """A fresh optimiser of the config's [optimizer] method: the GA ([ga]) or CMA-ES ([cma])."""
+    if config.optimizer.method == "cma":
+        c, o = config.cma, config.optimizer
+        lo, hi = o.bounds()
+        return CMAES(lo, hi, seed=o.seed, sigma0=c.sigma0, popsize=c.popsize, tolfun=c.tolfun, tolx=c.tolx)
+    return make_ga(config)
+
+
 def _budgets(config: Config) -> dict:
     """The controller's stopping arguments (0 in the config = no limit)."""
-    g = config.ga
-    return {"max_generations": g.max_generations or None, "max_evaluations": g.max_evaluations or None,
+    g, o = config.ga, config.optimizer
+    if o.method == "cma":
+        return {"max_generations": config.cma.max_generations or None, "max_evaluations": o.max_evaluations or None}
+    return {"max_generations": g.max_generations or None, "max_evaluations": o.max_evaluations or None,
             "stall_generations": g.stall_generations or None, "stall_tol": g.stall_tol}
 
 
-def _restore(rd: RunDir, config: Config, ga_fresh: GeneticAlgorithm):
-    """GA, controller state, diagnostics memo and summary rows from the run directory's checkpoint."""
+def _optimizer_from_checkpoint(rd: RunDir, ck: dict, config: Config, fresh):
+    """The optimiser of a checkpoint whose config hash was checked (the CMA-ES pickle is verified, then loaded)."""
+    if config.optimizer.method != "cma":
+        if "ga" not in ck:
+            raise RunDirError(f"{rd.checkpoint_file}: holds no GA state")
+        return GeneticAlgorithm.from_state(ck["ga"])
+    if "cma" not in ck:
+        raise RunDirError(f"{rd.checkpoint_file}: holds no CMA-ES state")
+    data = base64.b64decode(ck["cma"])
+    if hashlib.sha256(data).hexdigest() != ck.get("cma_sha256"):
+        raise RunDirError(f"{rd.checkpoint_file}: its CMA-ES state does not match its recorded sha256")
+    return CMAES.from_state_bytes(data)
+
+
+def _restore(rd: RunDir, config: Config, ga_fresh):
+    """Optimiser, controller state, diagnostics memo and summary rows from the run directory's checkpoint."""
     ck = rd.read_checkpoint()
     if ck is None:
         return ga_fresh, None, {}, []
-    if ck["config_hash"] != config_hash(config):
+    # the hash is checked before anything is unpickled: a checkpoint of another run is refused here
+    if ck["config_hash"] != config_hash(config) or rd.stored_hash() != config_hash(config):
         raise RunDirError(f"{rd.checkpoint_file}: belongs to config {ck['config_hash']}, not {config_hash(config)}")
-    ga = GeneticAlgorithm.from_state(ck["ga"])
+    ga = _optimizer_from_checkpoint(rd, ck, config, ga_fresh)
     if ga.config() != ga_fresh.config():
-        raise RunDirError(f"{rd.checkpoint_file}: its GA settings differ from the config's [ga] section")
+        raise RunDirError(f"{rd.checkpoint_file}: its optimiser settings differ from the config's")
     n = int(ck["generations"])
     ev = rd.read_evaluations(n)
     first = ev[~ev["cache_hit"].astype(bool)]
@@ -150,8 +183,14 @@ class _Logger:
 
     def checkpoint(self, ga, state) -> dict:
         """The checkpoint data: GA state, controller state (memo in the logs) and the memo size."""
+        if isinstance(ga, CMAES):
+            data = ga.state_bytes()
+            opt = {"cma": base64.b64encode(data).decode("ascii"), "cma_sha256": hashlib.sha256(data).hexdigest(),
+                   "restarts": list(ga.restarts)}
+        else:
+            opt = {"ga": ga.state_dict()}
         return {"version": CHECKPOINT_VERSION, "config_hash": self.hash, "generations": state.generations,
-                "ga": ga.state_dict(), "controller": state.to_dict(include_memo=False),
+                "optimizer": self.config.optimizer.method, **opt, "controller": state.to_dict(include_memo=False),
                 "memo": "evaluations/*.parquet rows with cache_hit false", "memo_size": len(state.memo),
                 "stop_reason": state.stop_reason}
 
@@ -163,11 +202,14 @@ class _Logger:
         key = genome_keys(b.genome[None])[0]
         found = next((r["generation"] for r in self.gens if r["best_genome"] == key), None)
         d = self.diag[key]
+        rel = relative_switch_times(b.x, d["takeoff_time"])
         return {"config_hash": self.hash, "genome": key,
-                "switch_times": dict(zip(MUSCLES, (float(t) for t in b.x))), "fitness": _float(b.fitness),
+                "switch_times": dict(zip(MUSCLES, (float(t) for t in b.x))),
+                **{k: dict(zip(MUSCLES, v)) for k, v in rel.items()}, "fitness": _float(b.fitness),
                 **{k: (d[k] if k == "status" else _float(d[k])) for k in DIAGNOSTICS},
                 "found_in_generation": found, "generations": state.generations, "simulations": state.evaluations,
-                "cache_hits": state.cache_hits, "stop_reason": state.stop_reason}
+                "cache_hits": state.cache_hits, "stop_reason": state.stop_reason,
+                "optimizer": self.config.optimizer.method, "restarts": list(getattr(ga, "restarts", []))}
 
 
 def _progress_bar(config: Config, state: ControllerState | None, enabled: bool):
@@ -175,11 +217,12 @@ def _progress_bar(config: Config, state: ControllerState | None, enabled: bool):
     if not enabled:
         return None
     from tqdm.auto import tqdm
-    g = config.ga
-    if g.max_evaluations:
-        total, unit, initial = g.max_evaluations, "sim", (state.evaluations if state else 0)
+    budget = config.optimizer.max_evaluations
+    max_gen = config.cma.max_generations if config.optimizer.method == "cma" else config.ga.max_generations
+    if budget:
+        total, unit, initial = budget, "sim", (state.evaluations if state else 0)
     else:
-        total, unit, initial = (g.max_generations or None), "gen", (state.generations if state else 0)
+        total, unit, initial = (max_gen or None), "gen", (state.generations if state else 0)
     return tqdm(total=total, initial=initial, unit=unit, file=sys.stderr, dynamic_ncols=True,
                 desc=config.run.name or config.name, mininterval=0.5)
 
@@ -197,7 +240,7 @@ def _open_pool(executor, evaluator, config: Config) -> tuple[Pool, bool]:
 
 def optimize(config, *, executor=None, resume: bool = False, evaluator=None, progress: bool | None = None,
              run_dir=None) -> dict:
-    """Run (or, with resume, continue) the GA of config in its run directory; return the summary.
+    """Run (or, with resume, continue) the optimiser (GA or CMA-ES) of config in its run directory; return the summary.
 
     config : a Config or a TOML path. executor : None (the config's run.executor), "serial",
     "process", "dask", a `Pool`, or any concurrent.futures.Executor (the last two are not closed).
@@ -209,7 +252,8 @@ def optimize(config, *, executor=None, resume: bool = False, evaluator=None, pro
         config = load_config(config)
     t_start = time.perf_counter()
     rd = RunDir.open(config, resume=resume, path=run_dir)      # checks only; nothing written yet
-    ga, state, diag, gens = _restore(rd, config, make_ga(config)) if resume else (make_ga(config), None, {}, [])
+    fresh = make_optimizer(config)
+    ga, state, diag, gens = _restore(rd, config, fresh) if resume else (fresh, None, {}, [])
     resumed_from = state.generations if state is not None else (0 if resume else None)
     evaluator = evaluator if evaluator is not None else Evaluator(config)
     pool, owned = _open_pool(executor, evaluator, config)     # may fail: then nothing was written
@@ -243,7 +287,8 @@ def optimize(config, *, executor=None, resume: bool = False, evaluator=None, pro
         if traj is not None:
             rd.write_trajectory(traj)
     wall = time.perf_counter() - t_start
-    return {"run_dir": str(rd.path), "config_hash": config_hash(config), "resumed_from": resumed_from,
+    return {"run_dir": str(rd.path), "config_hash": config_hash(config), "optimizer": config.optimizer.method,
+            "restarts": best.get("restarts", []) if best else [], "resumed_from": resumed_from,
             "generations": result.generations, "simulations": result.evaluations,
             "cache_hits": result.state.cache_hits, "stop_reason": result.stop_reason,
             "executor": pool.kind, "workers": pool.workers, "worker_restarts": pool.restarts,

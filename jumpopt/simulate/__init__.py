@@ -12,7 +12,7 @@ import dataclasses
 import numpy as np
 
 from ..config import Config, load_config, with_overrides
-from ..equilibrium import initial_state
+from ..equilibrium import initial_state, is_static
 from ..errors import ConfigError
 from ..model.params import MP_STIM0, MP_SWITCH, SP_G, build_model_arrays
 from . import integrators as I
@@ -53,11 +53,12 @@ class Simulator:
         self.iopts[I.IO_TAKEOFF] = int(ic.takeoff_detection)
         self.iopts[I.IO_MAX_STEPS] = ic.max_steps
         self.iopts[I.IO_SNAP_EVERY] = self.setup.snap_every
+        self.hold_rest = ic.method == "adaptive" and ic.hold_rest and is_static(config)
         self.record_dt = ic.record_dt
         if ic.method == "heun" and ic.record_dt > 0:
             self.record_dt = max(1, round(ic.record_dt / ic.dt)) * ic.dt   # rows land on steps
 
-    def _options(self, t_max: float, record: bool) -> np.ndarray:
+    def _options(self, t_max: float, record: bool, t_off: float = 0.0) -> np.ndarray:
         """The float option vector of the integrators."""
         ic = self.config.integrator
         opts = np.zeros(I.N_OPTS)
@@ -71,8 +72,9 @@ class Simulator:
         opts[I.O_ATOL] = ic.atol
         opts[I.O_H_MIN] = ic.h_min
         opts[I.O_H_MAX] = self.setup.max_step
-        opts[I.O_H0] = min(1e-4, self.setup.max_step)
+        opts[I.O_H0] = min(ic.h0, self.setup.max_step)
         opts[I.O_G] = self.arrays.sp[SP_G]
+        opts[I.O_T_OFF] = t_off
         return opts
 
     def run(self, switch_times=None, record: bool = True) -> SimResult:
@@ -96,9 +98,10 @@ class Simulator:
             n_snap = int(steps / self.setup.snap_every) + 2
         self.iopts[I.IO_MAX_SNAP] = n_snap
         snap = np.zeros((max(n_snap, 1), 1 + self.setup.snap_idx.size))
-        self._kernel(self.ce.rhs, self.ce.advance, self.y0, self.setup.z, T, self.init.stim0, self.arrays.sp, mp,
-                     self.setup.cp, self.arrays.ip, self._options(t_max, record), self.iopts, y_out, z_out, rec, info,
-                     self.setup.snap_idx, snap)
+        t_off, T_kernel = (rest_clock(T) if self.hold_rest else (0.0, T))
+        self._kernel(self.ce.rhs, self.ce.advance, self.y0, self.setup.z, T_kernel, self.init.stim0, self.arrays.sp,
+                     mp, self.setup.cp, self.arrays.ip, self._options(t_max - t_off, record, t_off), self.iopts, y_out,
+                     z_out, rec, info, self.setup.snap_idx, snap)
         result = self._result(T, info, y_out, z_out, rec if record else None)
         if n_snap and self.ce.snapshots is not None:
             result = dataclasses.replace(result, snapshots=self.ce.snapshots(snap[:int(info[I.I_N_SNAP])], self.setup))
@@ -135,6 +138,16 @@ class Simulator:
             status=status, t_stop=t_stop, state=state,
             n_steps=int(info[I.I_N_STEPS]), n_rejected=int(info[I.I_N_REJECTED]), n_rhs=int(info[I.I_N_RHS]),
             switch_times=tuple(float(t) for t in T), extras=extras, trajectory=traj)
+
+
+REST_CLOCK_QUANTUM = 2.0 ** -40   # s (9.1e-13 s): grid of the switch times relative to the first (model.md §8)
+
+
+def rest_clock(T: np.ndarray) -> tuple[float, np.ndarray]:
+    """(t_off, T - t_off on the REST_CLOCK_QUANTUM grid): the clock of a start at rest held until its first switch."""
+    # the grid makes a common shift of all switch times give bit-identical relative times (model.md §8)
+    t_off = max(float(T.min()), 0.0)
+    return t_off, np.round((T - t_off) / REST_CLOCK_QUANTUM) * REST_CLOCK_QUANTUM
 
 
 def resolve_overrides(overrides: dict) -> dict:

@@ -14,8 +14,12 @@ switch time and all stages of a step use the value at the step's start, the righ
 
 Dormand-Prince 5(4) (Dormand & Prince 1980; dense output of Hairer, Norsett & Wanner, Solving ODEs I,
 §II.6): error per step controlled in the RMS norm with scale atol + rtol max(|y0|, |y1|); steps never
-cross a switch time; take-off and guard crossings are located on the 4th-order dense output to 1e-10 s
-by the Illinois method on the event function; a stall (max_steps or h < h_min) ends as ST_STEP_CAP.
+cross a switch time, and at each switch time the step controller restarts from the initial step h0
+as at t = 0 (so a common shift of all switch times leaves a start at rest exactly invisible); take-off and guard crossings are located on the 4th-order dense output to 1e-10 s
+by the Illinois method on the event function. Its clock may be offset: with opts[O_T_OFF] = t_off > 0 the switch
+times are given relative to t_off, the state is held (exactly at rest) until then, and every reported time
+(trajectory rows, t_stop, motion onset) is absolute; the Simulator uses this for a start at rest (model.md §8).
+A stall (max_steps or h < h_min) ends as ST_STEP_CAP.
 """
 import math
 
@@ -26,8 +30,8 @@ from .layout import (ADVANCE_TYPE, IV, M2, N_SHARED, NW, RHS_TYPE, ST_LCEREL_OUT
                      ST_STEP_CAP, ST_T_MAX, V, W_COMVY, W_COMY, W_FY, W_LCEREL)
 
 # option vectors
-O_DT, O_T_MAX, O_RECORD_DT, O_LCEREL_MIN, O_LCEREL_MAX, O_MOTION, O_RTOL, O_ATOL, O_H_MIN, O_H0, O_G, O_H_MAX = range(12)
-N_OPTS = 12
+O_DT, O_T_MAX, O_RECORD_DT, O_LCEREL_MIN, O_LCEREL_MAX, O_MOTION, O_RTOL, O_ATOL, O_H_MIN, O_H0, O_G, O_H_MAX, O_T_OFF = range(13)
+N_OPTS = 13
 IO_SWITCH_MODE, IO_TAKEOFF, IO_MAX_STEPS, IO_MAX_REC, IO_SNAP_EVERY, IO_MAX_SNAP = range(6)
 N_IOPTS = 6
 # info vector (output)
@@ -340,9 +344,14 @@ def dopri5(rhs, advance, y0, z0, t_switch, stim0, sp, mp, cp, ip, opts, iopts, y
     rhs(t, y, z, stim, sp, mp, cp, ip, k1, w0)
     n_rhs = 1
     n_rec = 0
+    t_off = opts[O_T_OFF]
     if rec_dt > 0.0 and max_rec > 0:
         record_row(rec, 0, 0.0, y, w0)
         n_rec = 1
+        # a start at rest held until t_off: its rows (absolute time k rec_dt < t_off) are the start itself
+        while n_rec < max_rec and n_rec * rec_dt < t_off - 1e-9 * rec_dt:
+            record_row(rec, n_rec, n_rec * rec_dt, y, w0)
+            n_rec += 1
     snap_every, max_snap = iopts[IO_SNAP_EVERY], iopts[IO_MAX_SNAP]
     n_snap = 0
     if snap_every > 0 and max_snap > 0:
@@ -423,11 +432,11 @@ def dopri5(rhs, advance, y0, z0, t_switch, stim0, sp, mp, cp, ip, opts, iopts, y
                 event = EV_GUARD
         t_end = t1 if event == EV_NONE else t + theta_ev * h
         # trajectory rows on the uniform grid inside this step
-        while rec_dt > 0.0 and n_rec < max_rec and n_rec * rec_dt <= t_end:
-            tr = n_rec * rec_dt
+        while rec_dt > 0.0 and n_rec < max_rec and n_rec * rec_dt - t_off <= t_end:
+            tr = n_rec * rec_dt - t_off
             dense_eval(cont, (tr - t) / h, ytmp)
             rhs(tr, ytmp, z, stim, sp, mp, cp, ip, k2, wt)
-            record_row(rec, n_rec, tr, ytmp, wt)
+            record_row(rec, n_rec, tr + t_off, ytmp, wt)
             n_rec += 1
         if event != EV_NONE:
             dense_eval(cont, theta_ev, y1)
@@ -462,20 +471,24 @@ def dopri5(rhs, advance, y0, z0, t_switch, stim0, sp, mp, cp, ip, opts, iopts, y
             stims_from_step_start(t, t_switch, stim0, stim)
             rhs(t, y, z, stim, sp, mp, cp, ip, k1, w0)
             n_rhs += 1
+            # the step controller restarts as at t = 0: the steps after a switch depend only on the state
+            # there, not on the steps before it (a common shift of all switch times is then invisible)
+            h = opts[O_H0]
+            continue
         else:
             k1[:] = k7
         h *= min(5.0, max(0.2, 0.9 * err ** -0.2)) if err > 0.0 else 5.0
-    if rec_dt > 0.0 and n_rec < max_rec and n_rec > 0 and t_stop > rec[n_rec - 1, 0]:
-        record_row(rec, n_rec, t_stop, y, w0)
+    if rec_dt > 0.0 and n_rec < max_rec and n_rec > 0 and t_stop + t_off > rec[n_rec - 1, 0]:
+        record_row(rec, n_rec, t_stop + t_off, y, w0)
         n_rec += 1
     y_out[:] = y
     z_out[:] = z
     info[I_STATUS] = status
-    info[I_T_STOP] = t_stop
+    info[I_T_STOP] = t_stop + t_off
     info[I_N_STEPS] = n_acc
     info[I_N_REJECTED] = n_rej
     info[I_N_RHS] = n_rhs
-    info[I_T_MOTION] = t_motion
+    info[I_T_MOTION] = t_motion + t_off if t_motion >= 0.0 else t_motion
     info[I_Y_LAST] = y_last
     info[I_N_REC] = n_rec
     info[I_TAKEOFF] = 1.0 if event == EV_TAKEOFF else 0.0

@@ -68,9 +68,17 @@ class SimResult:
         out["status"] = str(self.status)
         out["ce_work"] = list(self.ce_work)
         out["switch_times"] = list(self.switch_times)
+        out.update({k: list(v) for k, v in relative_switch_times(self.switch_times, self.takeoff_time).items()})
         for k, v in self.extras.items():
             out[k] = list(v) if isinstance(v, (tuple, list, np.ndarray)) else v
         return out
+
+
+def relative_switch_times(switch_times, takeoff_time: float) -> dict:
+    """Per muscle (s): switch_times_from_first (T - min T) and switch_times_before_takeoff (take-off - T)."""
+    T = [float(t) for t in switch_times]
+    return {"switch_times_from_first": tuple(t - min(T) for t in T),
+            "switch_times_before_takeoff": tuple(float(takeoff_time) - t for t in T)}
 
 
 def trajectory_frame(rec: np.ndarray, extra_columns=()) -> pd.DataFrame:
