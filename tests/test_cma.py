@@ -241,3 +241,19 @@ def test_cli_shorthands_and_resume_command(tmp_path):
     np.testing.assert_allclose(rel, T - T.min(), atol=1e-15)
     np.testing.assert_allclose(before, best["takeoff_time"] - T, atol=1e-15)
     assert RunDir(tmp_path / "s3").read_checkpoint()["optimizer"] == "cma"
+
+
+def test_restarts_are_logged_in_the_run(tmp_path):
+    """A strategy that converges (here: tolfun of 1 m) restarts from a new mean; best.json and --json log each."""
+    cfg = cma_toml(tmp_path / "restart.toml", max_evaluations=54)
+    config = with_overrides(_config(cfg, tmp_path, "restart"), {"cma.tolfun": 1.0})
+    summary = optimize(config)
+    restarts = summary["restarts"]
+    assert restarts and restarts == summary["best"]["restarts"] == RunDir(tmp_path / "restart").read_checkpoint()["restarts"]
+    assert all(set(r) == {"generation", "reason", "evaluations"} and "tolfun" in r["reason"] for r in restarts)
+    assert [r["evaluations"] for r in restarts] == [9 * (r["generation"] + 1) for r in restarts]
+    ev = RunDir(tmp_path / "restart").read_evaluations()
+    g = restarts[0]["generation"]
+    before = ev[ev.generation == g][["t_sol", "t_gas", "t_vas"]].to_numpy().mean(axis=0)
+    after = ev[ev.generation == g + 1][["t_sol", "t_gas", "t_vas"]].to_numpy().mean(axis=0)
+    assert np.abs(after - before).max() > 1e-3            # a new mean, not a continuation
