@@ -320,14 +320,17 @@ class CMAConfig:
 
     sigma0: float = 0.1               # s, initial step size of every (re)start
     popsize: int = 0                  # candidates per generation; 0: the package default 4 + 3 ln 6 -> 9
-    tolfun: float = 1e-11             # m, restart when the recent heights span less (the package's tolfun)
-    tolx: float = 1e-11               # s, restart when the steps are this small (the package's tolx)
+    incpopsize: float = 1.0           # popsize factor at each restart (2: IPOP-CMA-ES; 1: the same popsize)
+    tolfun: float = 1e-6              # m, restart when the recent heights span less (the package's tolfun)
+    tolx: float = 1e-7                # s, restart when the steps are this small (the package's tolx)
     max_generations: int = 0          # stop after this many generations over all restarts (0: no limit)
 
     def validate(self, p: str) -> None:
         """Check ranges."""
         for name in ("sigma0", "tolfun", "tolx"):
             _positive(f"{p}.{name}", getattr(self, name))
+        if not (math.isfinite(self.incpopsize) and self.incpopsize >= 1):
+            raise ConfigError(f"{p}.incpopsize: expected a number >= 1, got {self.incpopsize!r}")
         if self.popsize != 0:
             _integer(f"{p}.popsize", self.popsize, 2)
         _integer(f"{p}.max_generations", self.max_generations, 0)

@@ -226,7 +226,8 @@ def _run_optimizer(method: str, config: Config, seed: int, trace: _Trace) -> Non
                                crossover_rate=g.crossover_rate, mutation_rate=g.mutation_rate)
     else:
         c = config.cma
-        opt = CMAES(lo, hi, seed=seed, sigma0=c.sigma0, popsize=c.popsize, tolfun=c.tolfun, tolx=c.tolx)
+        opt = CMAES(lo, hi, seed=seed, sigma0=c.sigma0, popsize=c.popsize, tolfun=c.tolfun, tolx=c.tolx,
+                    incpopsize=c.incpopsize)
     run_controller(opt, trace, max_evaluations=trace.budget)
 
 

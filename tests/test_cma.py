@@ -33,7 +33,7 @@ def sphere(x):
 
 def test_optimizer_alone_converges_restarts_and_restores_exactly():
     """On a sphere: converges to 1e-12, restarts (logged) from a new mean, and a restored state continues exactly."""
-    opt = CMAES(LO, HI, seed=3, sigma0=0.1)
+    opt = CMAES(LO, HI, seed=3, sigma0=0.1, tolfun=1e-11, tolx=1e-11)
     asks, snap = [], None
     for g in range(320):
         genomes, x = opt.ask()

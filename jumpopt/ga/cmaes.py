@@ -82,9 +82,10 @@ class CMAES:
     sigma0 : initial step size of every (re)start, in the units of x.
     popsize : candidates per generation; 0: the package default 4 + floor(3 ln d).
     tolfun, tolx : the package's tolfun and tolx (restart criteria).
+    incpopsize : popsize factor at each restart (2: IPOP-CMA-ES, Auger & Hansen 2005; 1: unchanged).
     """
 
-    def __init__(self, lower, upper, *, seed, sigma0=0.1, popsize=0, tolfun=1e-11, tolx=1e-11):
+    def __init__(self, lower, upper, *, seed, sigma0=0.1, popsize=0, tolfun=1e-6, tolx=1e-7, incpopsize=1.0):
         lo = np.asarray(lower, dtype=np.float64)
         hi = np.asarray(upper, dtype=np.float64)
         if lo.ndim != 1 or lo.shape != hi.shape or lo.size < 2 or not np.all(lo < hi):
@@ -95,6 +96,10 @@ class CMAES:
             raise ValueError(f"sigma0 must be positive, got {sigma0!r}")
         self._lower, self._upper, self._seed = lo, hi, int(seed)
         self._sigma0, self._popsize, self._tolfun, self._tolx = float(sigma0), int(popsize), float(tolfun), float(tolx)
+        if not (math.isfinite(incpopsize) and incpopsize >= 1):
+            raise ValueError(f"incpopsize must be >= 1, got {incpopsize!r}")
+        self._incpopsize = float(incpopsize)
+        self._lambda = self._popsize or 4 + int(3 * math.log(lo.size))   # of the current (re)start
         self._rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence(self._seed)))
         self._np_state = np.random.RandomState(self._rng.integers(2**32)).get_state()
         self._generation = 0
@@ -114,8 +119,7 @@ class CMAES:
         opts = {"bounds": [self._lower.tolist(), self._upper.tolist()], "BoundaryHandler": "BoundTransform",
                 "seed": np.nan, "randn": _Randn(int(self._rng.integers(2**32))), "verbose": -9, "verb_log": 0, "verb_disp": 0, "verb_filenameprefix": "",
                 "tolfun": self._tolfun, "tolx": self._tolx}
-        if self._popsize:
-            opts["popsize"] = self._popsize
+        opts["popsize"] = self._lambda
         with _random_state(self):
             return cma.CMAEvolutionStrategy(x0.tolist(), self._sigma0, opts)
 
@@ -150,6 +154,7 @@ class CMAES:
         if stop:
             self.restarts.append({"generation": self._generation - 1, "reason": ",".join(sorted(stop)),
                                   "evaluations": self._evaluations})
+            self._lambda = int(round(self._lambda * self._incpopsize))      # IPOP when incpopsize > 1
             self._es = self._new_strategy()
         self._snapshot = self._dump()
 
@@ -173,14 +178,15 @@ class CMAES:
     def config(self):
         """Return the constructor arguments as plain data."""
         return {"method": "cma", "lower": self._lower.tolist(), "upper": self._upper.tolist(), "seed": self._seed,
-                "sigma0": self._sigma0, "popsize": self._popsize, "tolfun": self._tolfun, "tolx": self._tolx}
+                "sigma0": self._sigma0, "popsize": self._popsize, "tolfun": self._tolfun, "tolx": self._tolx,
+                "incpopsize": self._incpopsize}
 
     # -- state ---------------------------------------------------------------------------------
 
     def _dump(self) -> bytes:
         """Pickle of everything after the last tell (the pending ask is not part of the state)."""
         return pickle.dumps({"version": STATE_VERSION, "config": self.config(), "es": self._es,
-                             "rng": self._rng.bit_generator.state, "np_state": self._np_state,
+                             "rng": self._rng.bit_generator.state, "np_state": self._np_state, "lambda": self._lambda,
                              "generation": self._generation, "evaluations": self._evaluations,
                              "best": None if self._best is None else (self._best.x.tolist(), self._best.fitness),
                              "restarts": list(self.restarts)}, protocol=4)
@@ -199,7 +205,7 @@ class CMAES:
         opt = cls.__new__(cls)
         opt._lower, opt._upper = np.array(c["lower"]), np.array(c["upper"])
         opt._seed, opt._sigma0, opt._popsize = c["seed"], c["sigma0"], c["popsize"]
-        opt._tolfun, opt._tolx = c["tolfun"], c["tolx"]
+        opt._tolfun, opt._tolx, opt._incpopsize, opt._lambda = c["tolfun"], c["tolx"], c["incpopsize"], state["lambda"]
         bitgen = np.random.PCG64()
         bitgen.state = state["rng"]
         opt._rng = np.random.Generator(bitgen)

@@ -59,7 +59,8 @@ def make_optimizer(config: Config):
     if config.optimizer.method == "cma":
         c, o = config.cma, config.optimizer
         lo, hi = o.bounds()
-        return CMAES(lo, hi, seed=o.seed, sigma0=c.sigma0, popsize=c.popsize, tolfun=c.tolfun, tolx=c.tolx)
+        return CMAES(lo, hi, seed=o.seed, sigma0=c.sigma0, popsize=c.popsize, tolfun=c.tolfun, tolx=c.tolx,
+                     incpopsize=c.incpopsize)
     return make_ga(config)
 
 
