@@ -6,7 +6,7 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 import pytest
 
-from jumpopt.config import MUSCLES, load_config, with_overrides
+from jumpopt.config import MUSCLES, with_overrides
 from jumpopt.crossbridge import constant_velocity_force, steady_fv
 from jumpopt.equilibrium import InitialState
 from jumpopt.model import params as P

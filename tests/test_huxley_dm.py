@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from scipy.integrate import quad, solve_ivp
 
-from jumpopt.config import MUSCLES, load_config, with_overrides
+from jumpopt.config import MUSCLES, with_overrides
 from jumpopt.crossbridge import steady_fv
 from jumpopt.errors import ConfigError
 from jumpopt.model import moments as DM

@@ -6,7 +6,7 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 import pytest
 
-from jumpopt.config import MUSCLES, load_config, with_overrides
+from jumpopt.config import MUSCLES, with_overrides
 from jumpopt.crossbridge import constant_velocity_force_fast, steady_fv
 from jumpopt.simulate import Simulator, ce_huxley_fast as F
 from jumpopt.simulate import layout as L

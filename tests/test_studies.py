@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from jumpopt.config import load_config, with_overrides
+from jumpopt.config import with_overrides
 from jumpopt.errors import ConfigError
 from jumpopt.studies import accuracy_study, convergence_study, plot_accuracy, plot_convergence, save_study
 
