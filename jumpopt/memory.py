@@ -11,9 +11,9 @@ is above the limit. Numba-free and allocation-free: it only counts. The parts (d
   snapshot muscle's bins, plus the long table made from them;
 - the huxley-fast window: `huxley.fast_window` bins per muscle in the between-step state;
 - the trajectory: `integrator.record_dt` against t_max = max(switch time) + t_after_last_switch
-  (`ga.t_hi` bounds the switch times of an optimisation) sets the rows of `REC_COLUMNS` values;
+  (`optimizer.t_hi` bounds the switch times of an optimisation) sets the rows of `REC_COLUMNS` values;
 - the optimisation: `ga.population` individuals per generation (records, log rows, `ga.bits` bits
-  each) and the memo of every distinct genome simulated (`ga.max_evaluations`, or
+  each) and the memo of every distinct genome simulated (`optimizer.max_evaluations`, or
   `ga.max_generations` x `ga.population`).
 The simulation parts count once per worker process (`processes`).
 """
@@ -53,13 +53,13 @@ def huxley_bins(config) -> int:
 
 def t_max(config) -> float:
     """Longest simulated time (s): the latest switch time (config or GA bound) + t_after_last_switch."""
-    latest = max(max(config.stimulation.switch_times), max(config.ga.bounds()[1]), 0.0)
+    latest = max(max(config.stimulation.switch_times), max(config.optimizer.bounds()[1]), 0.0)
     return latest + config.integrator.t_after_last_switch
 
 
 def parts(config, processes: int = 1) -> list[tuple[str, str, float]]:
     """(fields, what, bytes) of each part of the estimate."""
-    ic, hc, g = config.integrator, config.huxley, config.ga
+    ic, hc, g, o = config.integrator, config.huxley, config.ga, config.optimizer
     out = []
     muscle = config.model.muscle
     steps = t_max(config) / (ic.dt if ic.method == "heun" else 1e-4)
@@ -79,9 +79,9 @@ def parts(config, processes: int = 1) -> list[tuple[str, str, float]]:
                     processes * 8.0 * TRAJECTORY_COPIES * rows * REC_COLUMNS))
     out.append(("ga.population", f"{g.population:,} individuals per generation",
                 g.population * (RECORD_BYTES + 4.0 * 6 * g.bits)))
-    evaluations = [n for n in (g.max_evaluations, g.max_generations * g.population) if n > 0]
+    evaluations = [n for n in (o.max_evaluations, g.max_generations * g.population) if n > 0]
     if evaluations:
-        out.append(("ga.max_evaluations/ga.max_generations", f"a memo of up to {min(evaluations):,} genomes",
+        out.append(("optimizer.max_evaluations/ga.max_generations", f"a memo of up to {min(evaluations):,} genomes",
                     MEMO_BYTES * float(min(evaluations))))
     return out
 

@@ -79,7 +79,7 @@ def test_ga_population():
 
 
 def test_ga_memo():
-    refused("hill.toml", "ga.max_evaluations", 10**9, 10**5, 200 * MIB, **{"ga.max_generations": 10**6})
+    refused("hill.toml", "optimizer.max_evaluations", 10**9, 10**5, 200 * MIB, **{"ga.max_generations": 10**6})
 
 
 def test_ga_bits_enters_the_estimate():
