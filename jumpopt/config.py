@@ -147,8 +147,8 @@ class IntegratorConfig:
     lcerel_max: float = 1.8
     takeoff_detection: bool = True    # test-only switch: False integrates to t_max
     motion_threshold: float = 0.01    # m/s, COM upward speed that starts pushoff_from_motion
-    hold_rest: bool = True            # adaptive, start at rest (model.md §7): held exactly until the first switch
-    h0: float = 1e-5                  # s, adaptive: first step at t = 0 and after every switch time (model.md §8)
+    hold_rest: bool = True            # adaptive, start at rest (docs/model.md §7): held exactly until the first switch
+    h0: float = 1e-5                  # s, adaptive: first step at t = 0 and after every switch time (docs/model.md §8)
 
     def validate(self, p: str) -> None:
         """Check choices and ranges."""

@@ -58,7 +58,7 @@ def test_shipped_start_is_at_rest(name, sims):
 
 
 def test_phi0_kept_start_is_not_static(hill_config):
-    """The named alternative com_over_toe = false keeps phi0 and is not at rest (model.md §7: 4.44 rad/s^2)."""
+    """The named alternative com_over_toe = false keeps phi0 and is not at rest (docs/model.md §7: 4.44 rad/s^2)."""
     sim = Simulator(with_overrides(hill_config, {"initial_state.com_over_toe": False}))
     dy, _ = start_rates(sim)
     assert dy[L.Y_PHID] == pytest.approx(4.44, abs=0.01)

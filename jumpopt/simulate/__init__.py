@@ -140,12 +140,12 @@ class Simulator:
             switch_times=tuple(float(t) for t in T), extras=extras, trajectory=traj)
 
 
-REST_CLOCK_QUANTUM = 2.0 ** -40   # s (9.1e-13 s): grid of the switch times relative to the first (model.md §8)
+REST_CLOCK_QUANTUM = 2.0 ** -40   # s (9.1e-13 s): grid of the switch times relative to the first (docs/model.md §8)
 
 
 def rest_clock(T: np.ndarray) -> tuple[float, np.ndarray]:
     """(t_off, T - t_off on the REST_CLOCK_QUANTUM grid): the clock of a start at rest held until its first switch."""
-    # the grid makes a common shift of all switch times give bit-identical relative times (model.md §8)
+    # the grid makes a common shift of all switch times give bit-identical relative times (docs/model.md §8)
     t_off = max(float(T.min()), 0.0)
     return t_off, np.round((T - t_off) / REST_CLOCK_QUANTUM) * REST_CLOCK_QUANTUM
 

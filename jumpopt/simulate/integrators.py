@@ -18,7 +18,7 @@ cross a switch time, and at each switch time the step controller restarts from t
 as at t = 0 (so a common shift of all switch times leaves a start at rest exactly invisible); take-off and guard crossings are located on the 4th-order dense output to 1e-10 s
 by the Illinois method on the event function. Its clock may be offset: with opts[O_T_OFF] = t_off > 0 the switch
 times are given relative to t_off, the state is held (exactly at rest) until then, and every reported time
-(trajectory rows, t_stop, motion onset) is absolute; the Simulator uses this for a start at rest (model.md §8).
+(trajectory rows, t_stop, motion onset) is absolute; the Simulator uses this for a start at rest (docs/model.md §8).
 A stall (max_steps or h < h_min) ends as ST_STEP_CAP.
 """
 import math
