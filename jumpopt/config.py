@@ -639,6 +639,7 @@ class FibreConfig:
     jump_config: str = ""             # jump config (relative to this file) of the jump CEs' parameters ("": defaults)
     muscle: str = "vas"               # the jump muscle of the jump CEs' fibre
     stiff_tendon: float = 1000.0      # SEE stiffness factor of the jump CEs' fibre
+    memory_limit_gb: float | None = None  # GiB a protocol run may allocate (None: half of the machine's memory)
     protocol: ProtocolConfig = field(default_factory=ProtocolConfig)
     biophysical: BiophysicalConfig = field(default_factory=BiophysicalConfig)
     base_dir: str = field(default=".", metadata={"internal": True})
@@ -647,6 +648,8 @@ class FibreConfig:
         """Validate every section."""
         _choice("muscle", self.muscle, MUSCLES)
         _positive("stiff_tendon", self.stiff_tendon)
+        if self.memory_limit_gb is not None:
+            _positive("memory_limit_gb", self.memory_limit_gb)
         self.protocol.validate("protocol")
         self.biophysical.validate("biophysical")
 

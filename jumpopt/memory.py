@@ -91,6 +91,28 @@ def estimate(config, processes: int = 1) -> float:
     return sum(b for _, _, b in parts(config, processes))
 
 
+def require(parts_: list[tuple[str, str, float]], limit_gb: float | None) -> None:
+    """Raise ConfigError (one line: field, estimate, limit) when the parts add up to more than limit_gb."""
+    limit = machine_memory() / 2 if limit_gb is None else limit_gb * GIB
+    total = sum(b for _, _, b in parts_)
+    if total <= limit:
+        return
+    fields, what, largest = max(parts_, key=lambda p: p[2])
+    source = "half of this machine's memory" if limit_gb is None else "memory_limit_gb"
+    raise ConfigError(f"{fields}: needs about {total / GIB:.3g} GiB ({what}: {largest / GIB:.3g} GiB), "
+                      f"above the memory limit of {limit / GIB:.3g} GiB ({source}; set memory_limit_gb to change it)")
+
+
+def fibre_parts(fields_bins: tuple[str, int] | None, fields_rows: tuple[str, int], columns: int) -> list:
+    """Parts of a fibre protocol run: the full model's bins (in STATE_COPIES vectors) and the record rows."""
+    out = []
+    if fields_bins is not None:
+        out.append((fields_bins[0], f"{fields_bins[1]:,} bins", 8.0 * STATE_COPIES * fields_bins[1]))
+    out.append((fields_rows[0], f"{fields_rows[1]:,} trajectory rows",
+                8.0 * TRAJECTORY_COPIES * fields_rows[1] * columns))
+    return out
+
+
 def check(config, processes: int = 1) -> None:
     """Raise ConfigError (one line: field, estimate, limit) when the config needs more than run.memory_limit_gb."""
     limit = limit_bytes(config)

@@ -106,3 +106,26 @@ def test_optimize_counts_one_simulator_per_worker(tmp_path):
     with pytest.raises(ConfigError, match=r"^huxley.dx: needs about .* on 9 worker processes"):
         optimize(cfg)
     assert not any(tmp_path.iterdir())
+
+
+def test_fibre_full_model_bins():
+    """jumpopt fibre: biophysical.dx sets the full model's bins; a tiny dx is refused before allocation."""
+    from jumpopt.config import load_fibre_config
+    from jumpopt.fibre import run_protocol
+    fc = load_fibre_config(overrides={"biophysical.dx": 1e-9, "protocol.tiso": 0.1, "protocol.thold": 0.1})
+    with pytest.raises(ConfigError, match=r"^biophysical.dx: needs about [0-9.e+]+ GiB \([0-9,]+ bins.* above the "
+                                          r"memory limit of [0-9.]+ GiB \(half of this machine's memory"):
+        run_protocol("stretch", "biophysical", fc, None)
+
+
+def test_fibre_record_rows():
+    """jumpopt fibre: record_dt with dt sets the rows; refused under memory_limit_gb, the default passes."""
+    from jumpopt.config import load_fibre_config
+    from jumpopt.fibre import run_protocol
+    over = {"biophysical.dt": 1e-9, "biophysical.record_dt": 1e-9, "biophysical.hold_fine": 1e-9,
+            "protocol.tiso": 0.1, "protocol.thold": 0.1, "memory_limit_gb": 0.5}
+    with pytest.raises(ConfigError, match=r"^biophysical.record_dt/biophysical.dt: needs about .* above the memory "
+                                          r"limit of 0.5 GiB \(memory_limit_gb"):
+        run_protocol("stretch", "biophysical", load_fibre_config(overrides=over), None)
+    with pytest.raises(ConfigError, match=r"^memory_limit_gb: "):
+        load_fibre_config(overrides={"memory_limit_gb": -1.0})

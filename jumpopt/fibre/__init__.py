@@ -17,6 +17,7 @@ import pandas as pd
 from ..config import FIBRE_CE_MODELS, FibreConfig
 from ..errors import ConfigError
 from ..model import biophysical as B
+from .. import memory
 from . import ce as C
 from . import kernels as K
 
@@ -68,7 +69,7 @@ def run_path(ce: str, fc: FibreConfig, bp: np.ndarray | None, tb, lb, drive=None
         return _ros(C.dm_rhs, y0, tb, lb, drive, cp, C.DM_OUT, ("Non", "DRX", "Q0", "Q1", "Q2"), bc,
                     extra=("Ntot", "L"))
     dt = dt or bc.dt
-    return _full(tb, lb, drive, cp, bc, dt, dx or bc.dx, dt_hold or max(bc.dt_hold, dt))
+    return _full(tb, lb, drive, cp, bc, dt, dx or bc.dx, dt_hold or max(bc.dt_hold, dt), fc.memory_limit_gb)
 
 
 def _ros(rhs, y0, tb, lb, drive, cp, out_names, keep, bc, extra=()) -> FibreRun:
@@ -123,15 +124,17 @@ def hold_split(tb, lb, dt, dt_hold, fine):
     return np.array(t), np.array(l), np.array(steps)
 
 
-def _full(tb, lb, drive, cp, bc, dt, dx, dt_hold) -> FibreRun:
+def _full(tb, lb, drive, cp, bc, dt, dx, dt_hold, memory_limit_gb=None) -> FibreRun:
     """Run the full-distribution kernel and frame its rows."""
     g = cp[B.BP_GAMMA]
     x_lo, nb = bin_grid(lb, lb[0], g, bc, dx)
-    n0 = np.zeros(nb)
-    state0 = np.array([0.0, bc.drx0, lb[0] * g, lb[0] * g])
     tb, lb, seg_dt = hold_split(tb, lb, dt, dt_hold, bc.hold_fine)
     rec_dt = max(bc.record_dt, dt)
     n_rows = int(sum((b - a) / min(rec_dt, h) + 4 for a, b, h in zip(tb[:-1], tb[1:], seg_dt))) + 8
+    memory.require(memory.fibre_parts(("biophysical.dx", nb), ("biophysical.record_dt/biophysical.dt", n_rows),
+                                      K.RDIAG + len(C.DM_OUT)), memory_limit_gb)   # before allocating
+    n0 = np.zeros(nb)
+    state0 = np.array([0.0, bc.drx0, lb[0] * g, lb[0] * g])
     rec = np.zeros((n_rows, K.RDIAG + len(C.DM_OUT)))
     info = np.zeros(K.N_INFO)
     n = K.full_run(tb, lb, drive, cp, n0, x_lo, dx, bc.x_support, bc.drop, seg_dt, rec_dt, state0, rec, info)

@@ -15,6 +15,7 @@ from types import SimpleNamespace
 import numpy as np
 from numba import njit
 
+from .. import memory
 from ..model import params as P
 from ..model.hill import force_length
 from ..model.tendon import spring_force
@@ -241,6 +242,7 @@ def run(ce: str, fc, tb, lb, q: float):
         dt = jump.integrator.dt
         every = max(1, int(round(bc.record_dt / dt)))
         n = int(sum(math.ceil((b - a) / dt) / every + 3 for a, b in zip(tb[:-1], tb[1:]))) + 4
+        memory.require(memory.fibre_parts(None, ("biophysical.record_dt", n), K.RDIAG + len(OUT)), fc.memory_limit_gb)
         rec = np.zeros((n, K.RDIAG + len(OUT)))
         y0 = np.concatenate([np.zeros(N_SHARED), yb])
         huxley_run(np.asarray(tb, float), np.asarray(lb, float), q, fcp, y0, z, dt, every, rec, info)
