@@ -567,7 +567,7 @@ def loads_resolved(text: str, base_dir: str | Path = ".") -> Config:
 # ---------------------------------------------------------------------------------------------
 # the fibre task (jumpopt fibre; docs/model.md §13): its own config, separate from the jump's (and its hash)
 
-FIBRE_CE_MODELS = ("hill", "huxley", "huxley-fast", "huxley-dm", "biophysical", "biophysical-dm")
+FIBRE_CE_MODELS = tuple(CE_OPTIONS)      # every CE model runs in the fibre task
 THICK_VARIANTS = ("non-conserving", "conserving")
 
 

@@ -1,7 +1,7 @@
 """The CE models by name and their config options (numba-free: validating a config compiles no kernel).
 
-`CE_OPTIONS` maps each CE model (`model.muscle`, the keys of `jumpopt.simulate.registry.CE_MODELS`)
-to the config section that holds its options, or None. A section is a frozen dataclass whose
+`CE_TABLE` is the CE registry: each CE model (`model.muscle`) with the config section that holds its
+options (or None) and its kernel module; `CE_OPTIONS` is its first column. A section is a frozen dataclass whose
 `validate` checks its own fields; the huxley family (huxley, huxley-fast, huxley-dm) shares
 `[huxley]` (docs/model.md §11).
 """
@@ -13,15 +13,19 @@ from .._checks import _choice, _integer, _positive
 from ..errors import ConfigError
 from .muscles import MUSCLES
 
-# CE model -> the config section of its options (None: it has none)
-CE_OPTIONS: dict[str, str | None] = {
-    "hill": None,
-    "huxley": "huxley",
-    "huxley-dm": "huxley",
-    "huxley-fast": "huxley",
-    "biophysical": "biophysical",
-    "biophysical-dm": "biophysical",
+# The CE registry, one line per CE model: name -> (the config section of its options or None, its kernel
+# module in jumpopt.simulate). Adding a CE model is that module plus one line here (docs/model.md §10).
+CE_TABLE: dict[str, tuple[str | None, str]] = {
+    "hill": (None, "ce_hill"),
+    "huxley": ("huxley", "ce_huxley"),
+    "huxley-dm": ("huxley", "ce_huxley_dm"),
+    "huxley-fast": ("huxley", "ce_huxley_fast"),
+    "biophysical": ("biophysical", "ce_biophysical"),
+    "biophysical-dm": ("biophysical", "ce_biophysical_dm"),
 }
+
+# CE model -> the config section of its options (None: it has none); read by config validation
+CE_OPTIONS: dict[str, str | None] = {name: section for name, (section, _) in CE_TABLE.items()}
 
 
 @dataclass(frozen=True)

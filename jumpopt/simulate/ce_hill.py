@@ -65,3 +65,9 @@ def rhs(t, y, z, stim, sp, mp, cp, ip, dy, w):
 def advance(t0, y0, t1, y1, z, z_new, stim, sp, mp, cp, ip):
     """No state between steps: nothing to advance."""
     return 0
+
+
+def setup(config, arrays, init):
+    """Hill CE: the state is lcerel, no parameters beyond mp, nothing between steps."""
+    from .registry import CESetup
+    return CESetup(np.zeros(0), np.asarray(init.lcerel, float).copy(), np.zeros(0))
