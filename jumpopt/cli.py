@@ -277,6 +277,55 @@ def cmd_fibre(args) -> int:
     return 0
 
 
+def _plot_pendulum(report: dict, traj, path) -> None:
+    """Shank angle against time for the conditions run (the tutorial's Fig 2.4); saved to path."""
+    from .analysis.figures import _pyplot
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for cond, part in traj.groupby("condition", sort=False):
+        fse = report[cond]["fse_deg"] if cond in report else report["fse_deg"]
+        ax.plot(part["t"], part["shank_angle"], lw=1.2, label=f"{cond} (FSE {fse:.1f} deg)")
+    ax.set_xlim(0, float(traj["t"].max()))
+    ax.set_ylim(-160, 0)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("shank angle (deg)")
+    title = report["ce"] + (f": delta FSE {report['delta_fse_deg']:.2f} deg" if "delta_fse_deg" in report else "")
+    ax.set_title(title)
+    ax.legend(loc="lower right")
+    fig.tight_layout()
+    from .io import _atomic_write
+    _atomic_write(path, lambda fh: fig.savefig(fh, format="png", dpi=120))
+    plt.close(fig)
+
+
+def cmd_pendulum(args) -> int:
+    """jumpopt pendulum: the pendulum test for one CE and one or both conditions (JSON, parquet, figure)."""
+    from .pendulum import check_ce, check_condition, load_pendulum_config, run
+    check_condition(args.condition)
+    pc = load_pendulum_config(args.config, _overrides(args.set))
+    ce = args.ce or pc.ce
+    check_ce(ce)
+    report, traj, status = run(pc, ce, args.condition)
+    if status != "ok":
+        report["status"] = status
+    if args.out:
+        from .io import write_parquet_atomic
+        write_parquet_atomic(args.out, traj)
+    if args.plot:
+        _plot_pendulum(report, traj, args.plot)
+    if args.json:
+        print(json.dumps(report))
+    else:
+        print(f"ce {ce}   config {pc.name}   status {status}")
+        rows = [(c, report[c]) for c in ("regular", "premovement") if c in report] or [(report["condition"], report)]
+        for cond, r in rows:
+            print(f"{cond:12s} FSE {r['fse_deg']:8.3f} deg   first minimum {r['first_min_deg']:8.3f} deg "
+                  f"at {r['first_min_time']:.4f} s")
+        if "delta_fse_deg" in report:
+            print(f"delta FSE    {report['delta_fse_deg']:.3f} deg")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with all sub-commands."""
     parser = _Parser(prog="jumpopt", description="Squat-jump simulation and optimisation.")
@@ -346,6 +395,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print the result as one JSON object")
     p.add_argument("--details", action="store_true", help="JSON: add the stretch onsets (stiffness, force, Q0)")
     p.set_defaults(func=cmd_fibre)
+
+    p = sub.add_parser("pendulum", help="the pendulum test (leg drop) with Hill or biophysical muscles")
+    p.add_argument("config", help="pendulum config (e.g. configs/pendulum-td.toml)")
+    p.add_argument("--ce", help="CE model: hill or biophysical-dm (default: the config's ce)")
+    p.add_argument("--condition", default="both", help="regular, premovement or both (default both)")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a field, e.g. activation=0.06")
+    p.add_argument("--out", type=Path, help="write the release trajectories as parquet")
+    p.add_argument("--plot", type=Path, help="draw the shank angle against time (PNG)")
+    p.add_argument("--json", action="store_true", help="print the result as one JSON object")
+    p.set_defaults(func=cmd_pendulum)
     return parser
 
 

@@ -247,3 +247,15 @@ def solve_length(lmtc, fa, q0, kse, kse0, kP, kT, guess):
             return L_new
         L = L_new
     return L
+
+
+@njit(cache=True)
+def length_rate_pennated(vmtc, fdot_iso, q0, kS, kP, kT, cos_a):
+    """dL/dt (h/s) of the length constraint with pennation cos alpha (crossbridge B.7; model.md §13.6, §15.4).
+
+    From dF_XB/dt = k_S (L_f' - L') and cos a (dF_XB/dt + k_P L_f') = k_T (v_mtc - L_f'/cos a); at cos a = 1 it
+    is `length_rate`.
+    """
+    c2 = cos_a * cos_a
+    return ((cos_a * vmtc * kS * kT - (c2 * (kS + kP) + kT) * fdot_iso)
+            / (kS * kT + c2 * (kS * (q0 + kP) + kP * q0) + kT * q0))
