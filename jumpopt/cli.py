@@ -326,6 +326,22 @@ def cmd_pendulum(args) -> int:
     return 0
 
 
+def cmd_pendulum_fit(args) -> int:
+    """jumpopt pendulum-fit: fit the biophysical-dm rates to the Hill F-v and the SRS ratio (scipy)."""
+    from .pendulum import fit
+    free = tuple(k.strip() for k in args.free.split(",") if k.strip())
+    bad = [k for k in free if k not in fit.BOUNDS]
+    if bad or not free:
+        raise JumpoptError(f"--free: expected names from {', '.join(fit.BOUNDS)}, got {args.free!r}")
+    result = fit.fit(free)
+    if args.json:
+        print(json.dumps(result))
+    else:
+        for key, value in result.items():
+            print(f"{key:10s} {value}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with all sub-commands."""
     parser = _Parser(prog="jumpopt", description="Squat-jump simulation and optimisation.")
@@ -405,6 +421,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plot", type=Path, help="draw the shank angle against time (PNG)")
     p.add_argument("--json", action="store_true", help="print the result as one JSON object")
     p.set_defaults(func=cmd_pendulum)
+
+    p = sub.add_parser("pendulum-fit", help="fit the pendulum's biophysical rates (F-v and SRS targets; scipy)")
+    p.add_argument("--free", default="f,k11,k21,k22", help="free parameters, from f,k11,k21,k22,JF")
+    p.add_argument("--json", action="store_true", help="print the result as one JSON object")
+    p.set_defaults(func=cmd_pendulum_fit)
     return parser
 
 

@@ -213,21 +213,33 @@ def release(y0, ce, a, T=5.0, params=None, rtol=1e-9, atol=1e-11, t_eval=None):
     nst = 1 if ce == "hill" else 5
     h = 1e-4
 
+    cache = {}
+
+    def skeleton(th):
+        """Paths, M, M' and G at th (memoised: the Jacobian's columns share theta)."""
+        if th not in cache:
+            if len(cache) > 64:
+                cache.clear()
+            paths = [leg.path(m, th) for m in range(5)]
+            M = leg.inertia(th)
+            M1 = (leg.inertia(th + h) - leg.inertia(th - h)) / (2 * h)
+            G = -(leg.potential(th + h) - leg.potential(th - h)) / (2 * h)
+            cache[th] = paths, M, M1, G
+        return cache[th]
+
     def f(t, y):
         th, om = y[0], y[1]
         dy = np.zeros_like(y)
         torque = 0.0
+        paths, M, M1, G = skeleton(float(th))
         for m, mus in enumerate(leg.muscles):
-            l, dl = leg.path(m, th)
+            l, dl = paths[m]
             i = 2 + nst * m
             if ce == "hill":
                 dy[i] = hill_rate(y[i], l, dl * om, a, mus)
             else:
                 dy[i:i + 5] = dm_rate(y[i:i + 5], l, dl * om, a, mus, params)
             torque -= max(y[i], 0.0) * mus["fmax"] * dl
-        M = leg.inertia(th)
-        M1 = (leg.inertia(th + h) - leg.inertia(th - h)) / (2 * h)
-        G = -(leg.potential(th + h) - leg.potential(th - h)) / (2 * h)
         dy[0] = om
         dy[1] = (G + torque - 0.5 * M1 * om * om) / M
         return dy

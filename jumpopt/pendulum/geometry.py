@@ -201,6 +201,12 @@ def path_point(gp, k, theta, kx, ky, k1x, k1y):
 def muscle_path(gp, m, theta):
     """(l_MT, dl_MT/dtheta) of muscle m: 3-D polyline over the points active at theta, frozen set (§15.2)."""
     kx, ky, k1x, k1y, _, _ = knee(gp, theta)
+    return muscle_path_at(gp, m, theta, kx, ky, k1x, k1y)
+
+
+@njit(cache=True)
+def muscle_path_at(gp, m, theta, kx, ky, k1x, k1y):
+    """muscle_path with the tibia origin K and dK/dtheta already evaluated at theta."""
     l = 0.0
     dl = 0.0
     have = False

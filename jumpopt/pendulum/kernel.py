@@ -40,8 +40,9 @@ def rhs(t, y, l, v, drive, cp, dy, out):
     nst = 1 if ce == CE_HILL else U.N_DM
     theta, omega = y[0], y[1]
     torque = 0.0
+    kx, ky, k1x, k1y, _, _ = G.knee(gp, theta)
     for m in range(G.NMP):
-        lmt, dl = G.muscle_path(gp, m, theta)
+        lmt, dl = G.muscle_path_at(gp, m, theta, kx, ky, k1x, k1y)
         i = Y_MUS + nst * m
         if mode == MODE_RELEASE:
             vmt = dl * omega
