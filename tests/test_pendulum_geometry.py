@@ -92,3 +92,14 @@ def test_inertia_derivative_and_gravity_are_consistent(gp):
         h = 1e-6
         fd = (G.mass_gravity(gp, th + h)[0] - G.mass_gravity(gp, th - h)[0]) / (2 * h)
         assert G.mass_gravity(gp, th)[1] == pytest.approx(fd, abs=1e-6)
+
+
+def test_tutorial_couplers_keep_the_theta0_offset():
+    """couplers = 'tutorial' at theta0 = -0.3: tib_tx -3.41 mm, tib_ty +1.72 mm offsets, so at theta0 each coupled
+    coordinate keeps its theta = 0 value."""
+    leg = G.load_leg()
+    gp0, gp = G.pack_geometry(leg), G.pack_geometry(leg, -0.3, True)
+    assert gp[G.G_SCAL + G.B_OFF] == pytest.approx(-3.41e-3, abs=0.01e-3)
+    assert gp[G.G_SCAL + G.B_OFF + 1] == pytest.approx(1.72e-3, abs=0.01e-3)
+    for s in range(5):
+        assert G.coupler(gp, s, -0.3)[0] == pytest.approx(G.coupler(gp0, s, 0.0)[0], abs=1e-15)
