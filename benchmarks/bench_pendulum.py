@@ -31,7 +31,7 @@ def main() -> None:
         times = []
         for _ in range(args.repeats):
             t0 = time.perf_counter()
-            _, rows, status, info = integrate(cp, y0, pc.protocol.release, drive, pc, pc.numerics.max_step)
+            _, _, status, info = integrate(cp, y0, pc.protocol.release, drive, pc, pc.numerics.max_step)
             times.append(time.perf_counter() - t0)
         out[ce] = {"seconds": float(np.median(times)), "min_seconds": float(np.min(times)), "steps": info["steps"],
                    "rhs_calls": info["rhs"], "status": status}

@@ -28,8 +28,8 @@ def call(capsys, *argv):
 
 def hill_isometric_fse(lmt, a, row):
     """fse of the Hill muscle at rest: F_M = a FL(l~M) F~v(0), F~v(0) = e4 + e1 asinh(e3) (root in fse)."""
-    fmax, lmo, lts, a0 = row
-    e1, e2, e3, e4 = U.FV_E
+    _, lmo, lts, a0 = row
+    e1, _, e3, e4 = U.FV_E
     fv0 = e4 + e1 * math.asinh(e3)
 
     def resid(fse):

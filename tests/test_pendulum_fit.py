@@ -22,7 +22,7 @@ def params(values):
 
 def test_schedule_and_target():
     """21 segments over 2.8 s, back to +2.5 L0/s after a 0.1 s recovery; F_t(0) = 1.0020, F_t(-5) ~ 0."""
-    tb, lb, v = F.schedule()
+    tb, _, v = F.schedule()
     assert v.size == 21 and tb[-1] == pytest.approx(2.8)
     assert tb[21] - tb[20] == pytest.approx(0.1) and v[17] == v[20] == 2.5
     assert F.target_force(0.0) == pytest.approx(1.0020, abs=1e-4)

@@ -15,7 +15,7 @@ from scipy.interpolate import CubicHermiteSpline
 from jumpopt.pendulum import PARAM_SETS, integrate, kernel, load_pendulum_config, release_state, trajectory_frame
 
 sys.path.insert(0, str(Path(__file__).parent))
-import pendulum_reference as R  # noqa: E402
+import pendulum_reference as R
 
 
 def deviation(config, ce, condition, T):

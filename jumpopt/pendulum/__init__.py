@@ -168,7 +168,7 @@ def metrics(t, phi) -> dict:
 def simulate(pc: PendulumConfig, ce: str, condition: str) -> PendulumRun:
     """Hold, second phase and release for one condition: the release trajectory and its report."""
     cp, y0, status0 = release_state(pc, ce, condition)
-    y, rows, status, info = integrate(cp, y0, pc.protocol.release, (pc.activation, KN.MODE_RELEASE, 0.0, 0.0), pc,
+    _, rows, status, info = integrate(cp, y0, pc.protocol.release, (pc.activation, KN.MODE_RELEASE, 0.0, 0.0), pc,
                                       pc.numerics.max_step)
     frame = trajectory_frame(rows)
     report = {"ce": ce, "condition": condition, **metrics(frame["t"].to_numpy(), frame["shank_angle"].to_numpy())}

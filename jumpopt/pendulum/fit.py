@@ -108,7 +108,7 @@ def fit(free=FREE_DEFAULT, start=None, ks: float = KS):
     def res(x):
         p = bp.copy()
         p[idx] = x
-        fv, ratio, status = residuals_of(p, ks)
+        fv, ratio, _ = residuals_of(p, ks)
         return np.concatenate([math.sqrt(10.0) * fv, [10.0 * (SRS_TARGET - ratio)]])
     sol = least_squares(res, x0, bounds=(lo, hi), x_scale=np.maximum(np.abs(x0), 1e-2), xtol=1e-10, ftol=1e-12,
                         gtol=1e-10, max_nfev=400)

@@ -139,7 +139,7 @@ def mass_gravity(gp, theta):
     M = sum_b m_b |dr_b/dtheta|^2 + Izz_b (dpsi_b/dtheta)^2 and G = -dV/dtheta, V = g sum_b m_b y_b.
     """
     q = G_SCAL
-    kx, ky, k1x, k1y, k2x, k2y = knee(gp, theta)
+    _, _, k1x, k1y, k2x, k2y = knee(gp, theta)
     at = gp[q + B_TIBIA] + theta
     g = gp[q + B_G]
     M = 0.0
@@ -157,7 +157,7 @@ def mass_gravity(gp, theta):
         G -= g * m * d1y
     ptx, ptx1, ptx2 = coupler(gp, S_PTX, theta)
     pty, pty1, pty2 = coupler(gp, S_PTY, theta)
-    pa, pa1, pa2 = coupler(gp, S_PA, theta)
+    _, pa1, pa2 = coupler(gp, S_PA, theta)
     ax, ay = rot(at, -pty + ptx1, ptx + pty1)
     bx, by = rot(at, -ptx - 2.0 * pty1 + ptx2, -pty + 2.0 * ptx1 + pty2)
     d1x, d1y = k1x + ax, k1y + ay
