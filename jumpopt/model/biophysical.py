@@ -251,7 +251,7 @@ def solve_length(lmtc, fa, q0, kse, kse0, kP, kT, guess):
 
 @njit(cache=True)
 def length_rate_pennated(vmtc, fdot_iso, q0, kS, kP, kT, cos_a):
-    """dL/dt (h/s) of the length constraint with pennation cos alpha (crossbridge B.7; model.md §13.6, §15.4).
+    """dL/dt (h/s) of the length constraint with pennation cos alpha (crossbridge B.7; docs/model.md §13.6, §15.4).
 
     From dF_XB/dt = k_S (L_f' - L') and cos a (dF_XB/dt + k_P L_f') = k_T (v_mtc - L_f'/cos a); at cos a = 1 it
     is `length_rate`.

@@ -1,4 +1,4 @@
-"""The pendulum task's config: its own schema (TOML -> frozen dataclasses), separate from the jump's (model.md §15.9)."""
+"""The pendulum task's config: its own schema (TOML -> frozen dataclasses), separate from the jump's (docs/model.md §15.9)."""
 from __future__ import annotations
 
 import dataclasses
@@ -16,7 +16,7 @@ COUPLER_MODES = ("consistent", "tutorial")
 
 @dataclass(frozen=True)
 class PendulumProtocol:
-    """Hold, second phase (pre-movement or more hold) and release; s, Hz, l_MT0 fractions (model.md §15.8)."""
+    """Hold, second phase (pre-movement or more hold) and release; s, Hz, l_MT0 fractions (docs/model.md §15.8)."""
 
     hold: float = 5.0                 # s, isometric hold at theta0 (all muscles)
     second: float = 5.0               # s, second phase: pre-movement or more isometric (muscles with amplitude)
@@ -38,7 +38,7 @@ class PendulumProtocol:
 
 @dataclass(frozen=True)
 class PendulumBiophysical:
-    """The biophysical-dm whole muscle (model.md §15.6)."""
+    """The biophysical-dm whole muscle (docs/model.md §15.6)."""
 
     params: str = "jf"                # rate set: "jf", "nojf" (shipped fits) or a parameter TOML (relative path)
     ks: float = 100.0                 # XB/h, series stiffness k_S of the length constraint
@@ -52,7 +52,7 @@ class PendulumBiophysical:
 
 @dataclass(frozen=True)
 class PendulumHill:
-    """The Hill CE (model.md §15.5)."""
+    """The Hill CE (docs/model.md §15.5)."""
 
     vmax: float = 10.0                # lMo/s, maximum shortening velocity (the leg model's value)
 
@@ -63,7 +63,7 @@ class PendulumHill:
 
 @dataclass(frozen=True)
 class PendulumNumerics:
-    """Rosenbrock (ode23s) tolerances and largest steps (model.md §15.7)."""
+    """Rosenbrock (ode23s) tolerances and largest steps (docs/model.md §15.7)."""
 
     rtol: float = 1e-6                # relative tolerance (FSE changes by < 1e-5 deg at 1e-8)
     atol: float = 1e-8

@@ -106,7 +106,7 @@ def spline(gp, s, x):
 
 @njit(cache=True)
 def coupler(gp, s, theta):
-    """A coupled coordinate (value, d/dtheta, d2/dtheta2), with its additive offset (model.md §15.1)."""
+    """A coupled coordinate (value, d/dtheta, d2/dtheta2), with its additive offset (docs/model.md §15.1)."""
     y, y1, y2 = spline(gp, s, theta)
     return y + gp[G_SCAL + B_OFF + s], y1, y2
 

@@ -5,7 +5,7 @@ its whole-muscle form (§15.6).
 Sources: De Groote, Kinney, Rao & Fregly (2016, Ann Biomed Eng 44:2922) for the active force-length (three
 Gaussians), the passive curve and the inverse force-velocity; the ISB 2025 tutorial (Part 2) for the linear
 tendon kT = 35 and the biophysical whole-muscle scaling; the cross-bridge pieces are those of
-jumpopt.model.biophysical (model.md §13). fse = tendon force / Fmax, lengths m, velocities m/s (> 0 lengthening).
+jumpopt.model.biophysical (docs/model.md §13). fse = tendon force / Fmax, lengths m, velocities m/s (> 0 lengthening).
 Muscle row mp[m]: Fmax (N), lMo (m), lTs (m), alpha0 (rad), vmax (m/s).
 """
 import math
