@@ -1,7 +1,8 @@
 """Benchmark one squat jump (pattern P1) for every fast CE model in one run: ms per jump and the ratio to Hill.
 
 Each shipped config as it is (configs/hill.toml, huxley-fast, huxley-dm, biophysical-dm, the same with
-biophysical.thin = "quasi-steady", biophysical), the same start for all (`--set`-style overrides with --static: initial_state.com_over_toe = true); medians over
+biophysical.thin = "quasi-steady", biophysical), the same start for all (`--set`-style overrides with --static:
+initial_state.com_over_toe = true); medians over
 repeated simulations without trajectory recording after a warm-up (compile time apart).
 
     python benchmarks/bench_models.py [--repeats N] [--json] [--static]

@@ -296,7 +296,8 @@ def fit_hill(curves: dict) -> dict:
     out["fl"] = {"fmax": float(fmax), "x0": float(x0), "width": float(abs(width)),
                  "max_residual": float(np.abs(fl_parabola(x, fmax, x0, width) - F).max())}
     x, F = np.asarray(curves["fv"]["x"]), np.asarray(curves["fv"]["force_norm"])
-    form = lambda v, arel, brel, fas, slop: hill_fv_target(v, arel, brel, fas, slop)
+    def form(v, arel, brel, fas, slop):
+        return hill_fv_target(v, arel, brel, fas, slop)
     p, _ = curve_fit(form, x, F, p0=(0.3, 1.0, 1.5, 2.0), bounds=([1e-3, 1e-3, 1.0 + 1e-6, 1e-3], [10, 100, 10, 100]))
     out["fv"] = {"arel": float(p[0]), "brel": float(p[1]), "fasympt": float(p[2]), "slopfac": float(p[3]),
                  "max_residual": float(np.abs(form(x, *p) - F).max())}

@@ -195,7 +195,8 @@ def _resume_command(args) -> str:
         argv += ["--set", item]
     for flag, value in (("--optimizer", args.optimizer), ("--seed", args.seed),
                         ("--max-evaluations", args.max_evaluations), ("--name", args.name),
-                        ("--runs-dir", args.runs_dir), ("--executor", args.executor), ("--workers", args.workers), ("--scheduler", args.scheduler)):
+                        ("--runs-dir", args.runs_dir), ("--executor", args.executor), ("--workers", args.workers),
+                        ("--scheduler", args.scheduler)):
         if value is not None:
             argv += [flag, str(value)]
     if args.no_progress:

@@ -34,14 +34,13 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Callable, Sequence
 
 import numba
 import numpy as np
 
-from jumpopt.model.huxley import HuxleyRates, rate_f, rate_g
-from jumpopt.model.huxley import bin_rate as _bin_rate
+from jumpopt.model.huxley import HuxleyRates, bin_rate as _bin_rate, rate_f, rate_g
 
 __all__ = [
     "steady_fv",

@@ -16,8 +16,7 @@ from scipy.optimize import brentq
 
 from .config import Config
 from .errors import ConfigError
-from .model import activation as act
-from .model import params as P
+from .model import activation as act, params as P
 from .model.geometry import mtc_kinematics, mtc_length
 from .model.hill import force_length
 from .model.skeleton import chain_coefficients, com_state, segment_com

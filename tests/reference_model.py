@@ -18,7 +18,6 @@ lcerel guards (lcerel - lo, hi - lcerel, direction -1). When DOP853 fails or nee
 """
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass
 

@@ -24,8 +24,16 @@ import pytest
 from jumpopt.config import load_config, with_overrides
 
 from conftest import PHI0_KEPT
-from reference_model import (MUSCLES, build_model, cached_reference, evaluate, initial_state,
-                             jumpopt_run, reference_jump, trajectory)
+from reference_model import (
+    MUSCLES,
+    build_model,
+    cached_reference,
+    evaluate,
+    initial_state,
+    jumpopt_run,
+    reference_jump,
+    trajectory,
+)
 
 CONFIG_PATH = "configs/hill.toml"
 
@@ -85,7 +93,8 @@ def test_reference_force_velocity_properties(cfg, fv):
     for q, l in ((1.0, 1.0), (0.2, 0.8), (0.6, 1.25)):
         fl = force_length(mdl, np.array([l]))
         qa, la = np.array([q]), np.array([l])
-        v = lambda x: fv_velocity(mdl, np.array([x]) * q, qa, fl, la)[0]     # x = fcerel / q
+        def v(x):
+            return fv_velocity(mdl, np.array([x]) * q, qa, fl, la)[0]     # x = fcerel / q
         eps = 1e-7 * fl[0]
         assert abs(v(fl[0])) < 1e-12
         s_con = (v(fl[0]) - v(fl[0] - eps)) / eps

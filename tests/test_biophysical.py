@@ -1,8 +1,8 @@
 """The biophysical CE models at fibre level against an independent scipy statement (docs/model.md §13)."""
+import biophysical_reference as R
 import numpy as np
 import pytest
 
-import biophysical_reference as R
 from jumpopt.config import load_fibre_config
 from jumpopt.errors import ConfigError
 from jumpopt.fibre import run_path, run_protocol, stretch_path

@@ -6,17 +6,15 @@ import sys
 
 import numpy as np
 import pytest
-from conftest import CONFIGS
 from scipy.integrate import solve_ivp
 
 from jumpopt.biophysical_fit import Rates, fit_rates, steady_fv, unit_moments
 from jumpopt.config import MUSCLES, load_config, with_overrides
-from jumpopt.model import biophysical as B
-from jumpopt.model import params as P
+from jumpopt.model import biophysical as B, params as P
 from jumpopt.model.hill import force_length
-from jumpopt.simulate import Simulator
-from jumpopt.simulate import ce_biophysical_dm as CE
-from jumpopt.simulate import layout as L
+from jumpopt.simulate import Simulator, ce_biophysical as CF, ce_biophysical_dm as CE, layout as L
+
+from conftest import CONFIGS
 
 BDM = CONFIGS / "biophysical-dm.toml"
 
@@ -42,11 +40,14 @@ def p1(config):
 def test_unit_moments_against_scipy(u):
     """The exact-exponential march gives the moments of u phi' = beta - g phi to 1e-6 (scipy Radau, rtol 1e-11)."""
     r = Rates(f=229.0, k11=134.0, k21=363.0, k22=0.628)
-    beta = lambda x: r.f / (math.sqrt(2 * math.pi) * r.w) * math.exp(-0.5 * (x / r.w) ** 2)
-    g = lambda x: r.k11 * math.exp(-r.k12 * x) + r.k21 * math.exp(r.k22 * x)
+    def beta(x):
+        return r.f / (math.sqrt(2 * math.pi) * r.w) * math.exp(-0.5 * (x / r.w) ** 2)
+    def g(x):
+        return r.k11 * math.exp(-r.k12 * x) + r.k21 * math.exp(r.k22 * x)
     d = 1.0 if u > 0 else -1.0
     # y = [phi, Phi0, Phi1] along s = d x from x = -d 1.5 h
-    rhs = lambda s, y: [d * (beta(d * s) - g(d * s) * y[0]) / u, y[0], d * s * y[0]]
+    def rhs(s, y):
+        return [d * (beta(d * s) - g(d * s) * y[0]) / u, y[0], d * s * y[0]]
     sol = solve_ivp(rhs, (-1.5, 40.0), [0.0, 0.0, 0.0], method="Radau", rtol=1e-11, atol=1e-14)
     p0, p1 = unit_moments(u, r.f, r.w, r.k11, r.k12, r.k21, r.k22, 0.001)
     assert p0 == pytest.approx(sol.y[1, -1], rel=1e-6)
@@ -173,7 +174,6 @@ def test_cli_fit_fv_biophysical():
 # ---------------------------------------------------------------------------------------------------
 # the full distribution in the jump (ce_biophysical)
 
-from jumpopt.simulate import ce_biophysical as CF
 
 BFULL = CONFIGS / "biophysical.toml"
 

@@ -12,15 +12,15 @@ import time
 
 import numpy as np
 import pytest
-from runner_helpers import HILL, assert_same_run, run_state
 
 from jumpopt.config import load_config, with_overrides
 from jumpopt.errors import RunDirError
-from jumpopt.ga import genome_keys
-from jumpopt.ga import run as run_controller
+from jumpopt.ga import genome_keys, run as run_controller
 from jumpopt.ga.cmaes import CMAES, x_from_key
 from jumpopt.runner import optimize
 from jumpopt.runner.rundir import RunDir
+
+from runner_helpers import HILL, assert_same_run, run_state
 
 BUDGET = 90           # 10 generations of the default 9 candidates
 LO, HI = [0.0] * 6, [0.5] * 6

@@ -18,7 +18,6 @@ import pytest
 from jumpopt.config import load_config, with_overrides
 
 from conftest import PHI0_KEPT
-
 from reference_model import cached_reference, jumpopt_run
 
 PATTERNS = {
@@ -34,7 +33,7 @@ FINE = (1e-4, 5e-5, 2e-5, 1e-5, 5e-6, 2e-6, 1e-6)     # every switch time (multi
 
 @pytest.fixture(scope="module")
 def cfg():
-    return with_overrides(load_config(Path(__file__).resolve().parents[1] / "configs/hill.toml"), PHI0_KEPT)   # phi0-kept start (conftest)
+    return with_overrides(load_config(Path(__file__).resolve().parents[1] / "configs/hill.toml"), PHI0_KEPT)  # phi0 kept
 
 
 def errors(cfg, name, mode, dts):

@@ -29,8 +29,10 @@ def curves(bp):
 def steady_reference(p, v):
     """Steady F_XB at N_tot = 1 and velocity v (L0/s): scipy Radau for the unit distribution, brentq for a."""
     u = v * 0.5 * p["s"] / p["h"]
-    beta = lambda x: p["f"] / (math.sqrt(2 * math.pi) * p["w"]) * math.exp(-0.5 * (x / p["w"]) ** 2)
-    g = lambda x: p["k11"] * math.exp(-p["k12"] * x) + p["k21"] * math.exp(p["k22"] * x)
+    def beta(x):
+        return p["f"] / (math.sqrt(2 * math.pi) * p["w"]) * math.exp(-0.5 * (x / p["w"]) ** 2)
+    def g(x):
+        return p["k11"] * math.exp(-p["k12"] * x) + p["k21"] * math.exp(p["k22"] * x)
     d = 1.0 if u > 0 else -1.0
     sol = solve_ivp(lambda s, y: [d * (beta(d * s) - g(d * s) * y[0]) / u, y[0], d * s * y[0]], (-1.5, 60.0),
                     [0.0, 0.0, 0.0], method="Radau", rtol=1e-11, atol=1e-14)

@@ -1,7 +1,6 @@
 """Hill CE force-velocity (docs/model.md §4) and force-length (docs/model.md §4), and activation (docs/model.md §5)."""
 import math
 
-import numpy as np
 import pytest
 
 from jumpopt.model import activation as act

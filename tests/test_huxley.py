@@ -8,11 +8,8 @@ import pytest
 
 from jumpopt.config import MUSCLES, with_overrides
 from jumpopt.crossbridge import constant_velocity_force, steady_fv
-from jumpopt.equilibrium import InitialState
-from jumpopt.model import params as P
 from jumpopt.model.hill import force_length
-from jumpopt.simulate import Simulator, ce_huxley
-from jumpopt.simulate import layout as L
+from jumpopt.simulate import Simulator, ce_huxley, layout as L
 
 from conftest import CONFIGS, load_phi0
 

@@ -12,8 +12,7 @@ from jumpopt.model import moments as DM
 from jumpopt.model.activation import lemaire_gamma_from_q
 from jumpopt.model.hill import force_length
 from jumpopt.model.huxley import n_iso, rate_f, rate_g
-from jumpopt.simulate import Simulator, ce_huxley_dm
-from jumpopt.simulate import layout as L
+from jumpopt.simulate import Simulator, ce_huxley_dm, layout as L
 
 from conftest import CONFIGS, load_phi0
 

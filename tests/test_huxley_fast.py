@@ -9,7 +9,6 @@ import pytest
 from jumpopt.config import MUSCLES, with_overrides
 from jumpopt.crossbridge import constant_velocity_force_fast, steady_fv
 from jumpopt.simulate import Simulator, ce_huxley_fast as F
-from jumpopt.simulate import layout as L
 
 from conftest import CONFIGS, load_phi0
 

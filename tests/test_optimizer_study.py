@@ -5,13 +5,14 @@ import sys
 
 import pandas as pd
 import pytest
-from conftest import CONFIGS
 
 from jumpopt.config import GAConfig, load_config, with_overrides
 from jumpopt.ga import GeneticAlgorithm
 from jumpopt.ga.cmaes import CMAES
 from jumpopt.simulate import Simulator
 from jumpopt.studies import optimizer_study
+
+from conftest import CONFIGS
 
 BUDGET = 120
 

@@ -8,9 +8,7 @@ import pytest
 from scipy.optimize import brentq
 
 from jumpopt.cli import main
-from jumpopt.pendulum import geometry as G
-from jumpopt.pendulum import load_pendulum_config, release_state, run
-from jumpopt.pendulum import muscle as U
+from jumpopt.pendulum import geometry as G, load_pendulum_config, muscle as U, release_state, run
 
 TD = "configs/pendulum-td.toml"
 CP = "configs/pendulum-cp.toml"

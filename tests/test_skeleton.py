@@ -3,9 +3,13 @@ import numpy as np
 import pytest
 
 from jumpopt.model import params as P
-from jumpopt.model.skeleton import (chain_coefficients, com_kinematics, mechanical_energy, newton_euler,
-                                    segment_accelerations)
-from jumpopt.simulate import layout as L
+from jumpopt.model.skeleton import (
+    chain_coefficients,
+    com_kinematics,
+    mechanical_energy,
+    newton_euler,
+    segment_accelerations,
+)
 
 
 def test_mass_matrix_form_matches_newton_euler(hill_config):

@@ -5,11 +5,11 @@ import sys
 
 import numpy as np
 import pytest
-from conftest import CONFIGS
 
 from jumpopt.config import P1, load_config, with_overrides
-from jumpopt.simulate import Simulator
-from jumpopt.simulate import layout as L
+from jumpopt.simulate import Simulator, layout as L
+
+from conftest import CONFIGS
 
 # the reference Huxley solver (Heun) on a 5x coarser grid and a 2x longer step (the coarsest stable one): the same
 # code paths at ~1/10 of the cost

@@ -1,5 +1,4 @@
 """The numerical studies: convergence of the reference Huxley solver and accuracy of the fast solvers."""
-import numpy as np
 import pytest
 
 from jumpopt.config import with_overrides

@@ -14,12 +14,11 @@ from typing import NamedTuple
 import numpy as np
 import pandas as pd
 
+from .. import memory
 from ..config import FIBRE_CE_MODELS, FibreConfig
 from ..errors import ConfigError
 from ..model import biophysical as B
-from .. import memory
-from . import ce as C
-from . import kernels as K
+from . import ce as C, kernels as K
 
 PROTOCOLS = ("isometric", "fv", "fpca", "stretch")
 STATUS = {K.ST_OK: "ok", K.ST_REC_FULL: "record_full", K.ST_STEP_CAP: "step_cap",

@@ -21,8 +21,8 @@ from ..model.hill import force_length
 from ..model.tendon import spring_force
 from ..simulate import ce_hill, ce_huxley, ce_huxley_dm, ce_huxley_fast
 from ..simulate.layout import N_SHARED, NM, NW, W_FCE, W_LCEREL, W_VCEREL, Y_CE
-from .ce import MUSCLE_RHS_SIG
 from . import kernels as K
+from .ce import MUSCLE_RHS_SIG
 
 FH_M, FH_LREF, FH_LOPT, FH_FMAX = range(4)
 FH = 4

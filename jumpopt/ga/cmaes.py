@@ -117,7 +117,8 @@ class CMAES:
         import cma
         x0 = self._rng.uniform(self._lower, self._upper)
         opts = {"bounds": [self._lower.tolist(), self._upper.tolist()], "BoundaryHandler": "BoundTransform",
-                "seed": np.nan, "randn": _Randn(int(self._rng.integers(2**32))), "verbose": -9, "verb_log": 0, "verb_disp": 0, "verb_filenameprefix": "",
+                "seed": np.nan, "randn": _Randn(int(self._rng.integers(2**32))), "verbose": -9, "verb_log": 0,
+                "verb_disp": 0, "verb_filenameprefix": "",
                 "tolfun": self._tolfun, "tolx": self._tolx}
         opts["popsize"] = self._lambda
         with _random_state(self):

@@ -18,9 +18,7 @@ import pandas as pd
 from ..errors import ConfigError
 from ..fibre import kernels as K
 from ..model import biophysical as B
-from . import geometry as G
-from . import kernel as KN
-from . import muscle as U
+from . import geometry as G, kernel as KN, muscle as U
 from .config import CONDITIONS, PENDULUM_CE_MODELS, PendulumConfig, load_pendulum_config  # noqa: F401
 
 DATA = Path(__file__).resolve().parents[1] / "data"

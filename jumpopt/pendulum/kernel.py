@@ -14,8 +14,7 @@ from numba import njit
 
 from ..fibre.ce import MUSCLE_RHS_SIG
 from ..model import biophysical as B
-from . import geometry as G
-from . import muscle as U
+from . import geometry as G, muscle as U
 
 CE_HILL, CE_DM = 0, 1
 H_CE, H_KS, H_CONS, H_AMP = 0, 1, 2, 3        # H_AMP..H_AMP+4: pre-movement amplitudes

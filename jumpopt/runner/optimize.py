@@ -27,9 +27,9 @@ from .. import memory
 from ..config import MUSCLES, Config, config_hash, load_config
 from ..errors import RunDirError
 from ..ga import ControllerState, GeneticAlgorithm, genome_keys, run as run_ga
-from . import provenance
 from ..ga.cmaes import CMAES
 from ..simulate.result import relative_switch_times
+from . import provenance
 from .evaluator import RESULT_FIELDS, Evaluator
 from .executors import Pool, cpu_count, pool_from_config
 from .rundir import (

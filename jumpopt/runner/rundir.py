@@ -103,7 +103,7 @@ class RunDir:
             return None
 
     @classmethod
-    def open(cls, config: Config, resume: bool = False, path=None) -> "RunDir":
+    def open(cls, config: Config, resume: bool = False, path=None) -> RunDir:
         """The run directory of config, checked (read only): new, or holding this config's run when resuming."""
         rd = cls(run_path(config) if path is None else path)
         want = config_hash(config)

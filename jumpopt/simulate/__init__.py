@@ -15,8 +15,7 @@ from ..config import Config, load_config, with_overrides
 from ..equilibrium import initial_state, is_static
 from ..errors import ConfigError
 from ..model.params import MP_STIM0, MP_SWITCH, SP_G, build_model_arrays
-from . import integrators as I
-from . import layout as L
+from . import integrators as I, layout as L
 from .registry import get_ce_model
 from .result import SimResult, Status, trajectory_frame
 

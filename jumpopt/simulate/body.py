@@ -6,13 +6,11 @@ Muscle geometry from the skeleton state, activation, and the skeleton's response
 import numpy as np
 from numba import njit
 
-from ..model import activation as act
-from ..model import params as P
+from ..model import activation as act, params as P
 from ..model.geometry import joint_moments, mtc_kinematics
 from ..model.skeleton import com_kinematics, heel_moment, segment_accelerations
 from ..model.tendon import spring_force, spring_stiffness
-from .layout import (NM, W_COMVX, W_COMVY, W_COMX, W_COMY, W_FX, W_FY, W_LMTC, W_MOM, W_Q, W_STIM, Y_GAMMA, Y_PHI,
-                     Y_PHID)
+from .layout import NM, W_COMVX, W_COMVY, W_COMX, W_COMY, W_FX, W_FY, W_LMTC, W_MOM, W_Q, W_STIM, Y_GAMMA, Y_PHI, Y_PHID
 
 
 @njit(cache=True)

@@ -22,8 +22,7 @@ import math
 import numpy as np
 from numba import njit
 
-from ..model import biophysical as B
-from ..model import params as P
+from ..model import biophysical as B, params as P
 from ..model.hill import force_length
 from ..model.tendon import spring_force, spring_stiffness
 from .body import activation_rates, active_state, muscle_geometry, skeleton_rates

@@ -18,8 +18,7 @@ Q0_<m>, DRX_<m>; with biophysical.snapshot_every > 0 the snapshots hold N_on, Q0
 import numpy as np
 from numba import njit
 
-from ..model import biophysical as B
-from ..model import params as P
+from ..model import biophysical as B, params as P
 from ..model.hill import force_length
 from .body import (
     activation_rates,

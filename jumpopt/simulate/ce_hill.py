@@ -12,7 +12,7 @@ from ..model import params as P
 from ..model.hill import force_length, hill_velocity
 from ..model.tendon import spring_force
 from .body import activation_rates, active_state, muscle_geometry, skeleton_rates
-from .layout import (ADVANCE_SIG, NM, RHS_SIG, W_FCE, W_FPE, W_FSE, W_LCEREL, W_VCEREL, Y_CE, Y_WORK)
+from .layout import ADVANCE_SIG, NM, RHS_SIG, W_FCE, W_FPE, W_FSE, W_LCEREL, W_VCEREL, Y_CE, Y_WORK
 
 N_STATES = 6            # lcerel per muscle
 N_Z = 0

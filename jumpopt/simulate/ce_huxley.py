@@ -29,10 +29,24 @@ from numba import njit
 from ..config import MUSCLES
 from ..model import params as P
 from ..model.hill import force_length
-from ..model.huxley import bin_grid, bin_rate, force_normaliser, n_iso_vec, HuxleyRates
+from ..model.huxley import HuxleyRates, bin_grid, bin_rate, force_normaliser, n_iso_vec
 from .body import activation_rates, active_state, mtc_springs, muscle_geometry, skeleton_rates
-from .layout import (ADVANCE_SIG, NM, N_SHARED, RHS_SIG, ST_DIVERGED, ST_GRID_EXHAUSTED, ST_OK, W_EXTRA, W_FCE, W_FPE, W_FSE,
-                     W_LCEREL, W_VCEREL, Y_WORK)
+from .layout import (
+    ADVANCE_SIG,
+    N_SHARED,
+    NM,
+    RHS_SIG,
+    ST_DIVERGED,
+    ST_GRID_EXHAUSTED,
+    ST_OK,
+    W_EXTRA,
+    W_FCE,
+    W_FPE,
+    W_FSE,
+    W_LCEREL,
+    W_VCEREL,
+    Y_WORK,
+)
 from .registry import CESetup
 
 # cp layout: rates and grid, then one block per muscle

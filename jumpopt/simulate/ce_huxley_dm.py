@@ -34,7 +34,7 @@ from ..model import params as P
 from ..model.hill import force_length
 from ..model.moments import DMRates, moments_from_shape, shape_rates, steady_shape, true_iso_moments
 from .body import activation_rates, active_state, mtc_springs, muscle_geometry, skeleton_rates
-from .layout import (ADVANCE_SIG, NM, N_SHARED, RHS_SIG, W_EXTRA, W_FCE, W_FPE, W_FSE, W_LCEREL, W_VCEREL, Y_WORK)
+from .layout import ADVANCE_SIG, N_SHARED, NM, RHS_SIG, W_EXTRA, W_FCE, W_FPE, W_FSE, W_LCEREL, W_VCEREL, Y_WORK
 from .registry import CESetup
 
 # cp layout: rates, source moments, quadrature size, per-muscle blocks, then the blend table (6 nq values)

@@ -32,8 +32,20 @@ from ..model.hill import force_length
 from ..model.huxley import HuxleyRates, n_iso_vec, rate_f, rate_g
 from ..model.tendon import spring_force, spring_stiffness
 from .body import activation_rates, active_state, muscle_geometry, skeleton_rates
-from .layout import (ADVANCE_SIG, NM, RHS_SIG, ST_OK, ST_WINDOW_OVERFLOW, W_EXTRA, W_FCE, W_FPE, W_FSE, W_LCEREL,
-                     W_VCEREL, Y_WORK)
+from .layout import (
+    ADVANCE_SIG,
+    NM,
+    RHS_SIG,
+    ST_OK,
+    ST_WINDOW_OVERFLOW,
+    W_EXTRA,
+    W_FCE,
+    W_FPE,
+    W_FSE,
+    W_LCEREL,
+    W_VCEREL,
+    Y_WORK,
+)
 from .registry import CESetup
 
 # cp: rates and numerics, then per muscle [k_f, iso, lce_init, lce_opt]

@@ -15,7 +15,8 @@ switch time and all stages of a step use the value at the step's start, the righ
 Dormand-Prince 5(4) (Dormand & Prince 1980; dense output of Hairer, Norsett & Wanner, Solving ODEs I,
 §II.6): error per step controlled in the RMS norm with scale atol + rtol max(|y0|, |y1|); steps never
 cross a switch time, and at each switch time the step controller restarts from the initial step h0
-as at t = 0 (so a common shift of all switch times leaves a start at rest exactly invisible); take-off and guard crossings are located on the 4th-order dense output to 1e-10 s
+as at t = 0 (so a common shift of all switch times leaves a start at rest exactly invisible);
+take-off and guard crossings are located on the 4th-order dense output to 1e-10 s
 by the Illinois method on the event function. Its clock may be offset: with opts[O_T_OFF] = t_off > 0 the switch
 times are given relative to t_off, the state is held (exactly at rest) until then, and every reported time
 (trajectory rows, t_stop, motion onset) is absolute; the Simulator uses this for a start at rest (docs/model.md §8).
@@ -26,8 +27,24 @@ import math
 import numpy as np
 from numba import njit, types
 
-from .layout import (ADVANCE_TYPE, IV, M2, N_SHARED, NW, RHS_TYPE, ST_LCEREL_OUT, ST_NON_FINITE, ST_OK,
-                     ST_STEP_CAP, ST_T_MAX, V, W_COMVY, W_COMY, W_FY, W_LCEREL)
+from .layout import (
+    ADVANCE_TYPE,
+    IV,
+    M2,
+    N_SHARED,
+    NW,
+    RHS_TYPE,
+    ST_LCEREL_OUT,
+    ST_NON_FINITE,
+    ST_OK,
+    ST_STEP_CAP,
+    ST_T_MAX,
+    W_COMVY,
+    W_COMY,
+    W_FY,
+    W_LCEREL,
+    V,
+)
 
 # option vectors
 O_DT, O_T_MAX, O_RECORD_DT, O_LCEREL_MIN, O_LCEREL_MAX, O_MOTION, O_RTOL, O_ATOL, O_H_MIN, O_H0, O_G, O_H_MAX, O_T_OFF = range(13)

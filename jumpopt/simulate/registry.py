@@ -11,7 +11,8 @@ functions are shared (simulate.body); the integrators never branch on the CE mod
 from __future__ import annotations
 
 import importlib
-from typing import Callable, NamedTuple
+from collections.abc import Callable
+from typing import NamedTuple
 
 import numpy as np
 
