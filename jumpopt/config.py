@@ -257,9 +257,12 @@ class CMAConfig:
     tolfun: float = 1e-6              # m, restart when the recent heights span less (the package's tolfun)
     tolx: float = 1e-7                # s, restart when the steps are this small (the package's tolx)
     max_generations: int = 0          # stop after this many generations over all restarts (0: no limit)
+    mean_range: float = 0.5           # (re)start means drawn in t_lo + [0, mean_range] (t_hi - t_lo) (docs/model.md §12.2)
 
     def validate(self, p: str) -> None:
         """Check ranges."""
+        if not 0 < self.mean_range <= 1:
+            raise ConfigError(f"{p}.mean_range: expected a number in (0, 1], got {self.mean_range!r}")
         for name in ("sigma0", "tolfun", "tolx"):
             _positive(f"{p}.{name}", getattr(self, name))
         if not (math.isfinite(self.incpopsize) and self.incpopsize >= 1):

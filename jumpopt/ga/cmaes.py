@@ -83,9 +83,11 @@ class CMAES:
     popsize : candidates per generation; 0: the package default 4 + floor(3 ln d).
     tolfun, tolx : the package's tolfun and tolx (restart criteria).
     incpopsize : popsize factor at each restart (2: IPOP-CMA-ES, Auger & Hansen 2005; 1: unchanged).
+    mean_range : (re)start means are drawn uniformly in lower + [0, mean_range] (upper - lower).
     """
 
-    def __init__(self, lower, upper, *, seed, sigma0=0.1, popsize=0, tolfun=1e-6, tolx=1e-7, incpopsize=1.0):
+    def __init__(self, lower, upper, *, seed, sigma0=0.1, popsize=0, tolfun=1e-6, tolx=1e-7, incpopsize=1.0,
+                 mean_range=1.0):
         lo = np.asarray(lower, dtype=np.float64)
         hi = np.asarray(upper, dtype=np.float64)
         if lo.ndim != 1 or lo.shape != hi.shape or lo.size < 2 or not np.all(lo < hi):
@@ -99,6 +101,9 @@ class CMAES:
         if not (math.isfinite(incpopsize) and incpopsize >= 1):
             raise ValueError(f"incpopsize must be >= 1, got {incpopsize!r}")
         self._incpopsize = float(incpopsize)
+        if not (math.isfinite(mean_range) and 0 < mean_range <= 1):
+            raise ValueError(f"mean_range must be in (0, 1], got {mean_range!r}")
+        self._mean_range = float(mean_range)
         self._lambda = self._popsize or 4 + int(3 * math.log(lo.size))   # of the current (re)start
         self._rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence(self._seed)))
         self._np_state = np.random.RandomState(self._rng.integers(2**32)).get_state()
@@ -115,7 +120,7 @@ class CMAES:
     def _new_strategy(self):
         """A fresh cma.CMAEvolutionStrategy from a random mean in the bounds."""
         import cma
-        x0 = self._rng.uniform(self._lower, self._upper)
+        x0 = self._rng.uniform(self._lower, self._lower + self._mean_range * (self._upper - self._lower))
         opts = {"bounds": [self._lower.tolist(), self._upper.tolist()], "BoundaryHandler": "BoundTransform",
                 "seed": np.nan, "randn": _Randn(int(self._rng.integers(2**32))), "verbose": -9, "verb_log": 0,
                 "verb_disp": 0, "verb_filenameprefix": "",
@@ -180,7 +185,7 @@ class CMAES:
         """Return the constructor arguments as plain data."""
         return {"method": "cma", "lower": self._lower.tolist(), "upper": self._upper.tolist(), "seed": self._seed,
                 "sigma0": self._sigma0, "popsize": self._popsize, "tolfun": self._tolfun, "tolx": self._tolx,
-                "incpopsize": self._incpopsize}
+                "incpopsize": self._incpopsize, "mean_range": self._mean_range}
 
     # -- state ---------------------------------------------------------------------------------
 
@@ -207,6 +212,7 @@ class CMAES:
         opt._lower, opt._upper = np.array(c["lower"]), np.array(c["upper"])
         opt._seed, opt._sigma0, opt._popsize = c["seed"], c["sigma0"], c["popsize"]
         opt._tolfun, opt._tolx, opt._incpopsize, opt._lambda = c["tolfun"], c["tolx"], c["incpopsize"], state["lambda"]
+        opt._mean_range = float(c.get("mean_range", 1.0))
         bitgen = np.random.PCG64()
         bitgen.state = state["rng"]
         opt._rng = np.random.Generator(bitgen)

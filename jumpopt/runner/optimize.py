@@ -70,7 +70,7 @@ def make_optimizer(config: Config):
         c, o = config.cma, config.optimizer
         lo, hi = o.bounds()
         return CMAES(lo, hi, seed=o.seed, sigma0=c.sigma0, popsize=c.popsize, tolfun=c.tolfun, tolx=c.tolx,
-                     incpopsize=c.incpopsize)
+                     incpopsize=c.incpopsize, mean_range=c.mean_range)
     return make_ga(config)
 
 
