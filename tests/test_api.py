@@ -53,8 +53,11 @@ def test_public_names_work_from_the_top_level():
 
 
 def test_validating_a_config_compiles_nothing():
-    """In a fresh interpreter, after jumpopt.load_config of every shipped config, numba is not imported."""
-    configs = sorted(str(p) for p in CONFIGS.rglob("*.toml"))
+    """In a fresh interpreter, after jumpopt.load_config of every shipped jump config, numba is not imported.
+
+    The pendulum configs (configs/pendulum-*.toml) are the pendulum task's own schema (docs/model.md §15)."""
+    configs = sorted(str(p) for p in CONFIGS.rglob("*.toml") if not p.name.startswith("pendulum"))
+    assert len(configs) >= 10
     out = fresh(f"import sys, jumpopt\nfor p in {configs!r}: jumpopt.load_config(p)\n"
                 "print('numba' in sys.modules, 'jumpopt.simulate' in sys.modules)")
     assert out == "False False"
