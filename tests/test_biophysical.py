@@ -63,7 +63,8 @@ def test_dm_agrees_with_scipy_radau_over_stretch(stretch_runs):
 def test_dm_against_full_on_stretch(stretch_runs):
     """DM vs full over the stretch protocol: peak and end-of-ramp forces within 1.5 % of the peak force.
 
-    Pointwise the closure is worse in the return (shortening) phase: up to 1.9 % of the peak (docs/model.md §13.5).
+    Pointwise the closure is worse in the return (shortening) phase: up to 1.9 % of the peak, the Gaussian closure
+    itself (test_dm_return_phase_error_is_the_gaussian_closure; docs/model.md §13.5).
     """
     runs, (tb, _, marks) = stretch_runs
     a, b = runs["biophysical-dm"].trajectory, runs["biophysical"].trajectory
@@ -75,6 +76,43 @@ def test_dm_against_full_on_stretch(stretch_runs):
     i = np.argmin(np.abs(b.t.to_numpy() - t_end))
     assert abs(fa[i] - b.force.to_numpy()[i]) < 0.015 * peak
     assert np.abs(fa - b.force.to_numpy()).max() < 0.02 * peak
+
+
+def test_dm_return_phase_error_is_the_gaussian_closure(stretch_runs):
+    """The DM's largest error (return phase) is the closure, not its implementation (docs/model.md §13.5).
+
+    (1) The closed-form branch integrals equal quadrature on the Gaussian they assume; (2) the floors and the
+    exponent clip never act after the first microseconds; (3) 0.04 s into the return the full model's n(x) is
+    strongly skewed, and the Gaussian with its own Q0..Q2 misstates the detachment flux Phi1 by > 40 %.
+    """
+    runs, (tb, lb, _) = stretch_runs
+    p = R.params(BP)
+    k2s = ((p["k11"], p["k12"]), (p["k21"], -p["k22"]))
+    xq = np.linspace(-8.0, 8.0, 160001)
+    for q0, mu, var in ((0.63, 0.02, 0.026), (0.6, 0.75, 0.31), (0.62, -0.03, 0.07)):
+        nq = q0 * np.exp(-0.5 * (xq - mu) ** 2 / var) / np.sqrt(2 * np.pi * var)
+        for k1, k2 in k2s:
+            quad = [np.trapezoid(xq ** j * k1 * np.exp(-k2 * xq) * nq, xq) for j in range(3)]
+            assert np.allclose(B.branch_loss(q0, mu, var, k1, k2), quad, rtol=1e-9, atol=1e-12)
+    dm = runs["biophysical-dm"].trajectory
+    late = dm[dm.t > 1e-5]
+    mu = late.Q1 / late.Q0
+    var = late.Q2 / late.Q0 - mu ** 2
+    assert late.Q0.min() > 1e-8 and var.min() > 1e-8
+    assert max((0.5 * var * k2 * k2 - mu * k2).max() for _, k2 in k2s) < 0.02 * B.EXP_CLIP
+    t_star = tb[3] + 0.04                   # 0.04 s into the return at -v
+    k = np.searchsorted(tb, t_star)
+    run = run_path("biophysical", FC, BP, np.append(tb[:k], t_star), np.append(lb[:k], np.interp(t_star, tb, lb)))
+    n, dx = run.info["n_final"], run.info["dx"]
+    x = run.info["x_lo"] + np.arange(n.size) * dx + (run.trajectory.L.iloc[-1] - lb[0] * p["gamma"])
+    q = [np.sum(x ** j * n) * dx for j in range(3)]
+    mu, var = q[1] / q[0], q[2] / q[0] - (q[1] / q[0]) ** 2
+    skew = np.sum((x - mu) ** 3 * n) * dx / q[0] / var ** 1.5
+    gx = p["k11"] * np.exp(-p["k12"] * x) + p["k21"] * np.exp(p["k22"] * x)
+    phi1 = np.sum(x * gx * n) * dx
+    phi1_gauss = sum(B.branch_loss(q[0], mu, var, k1, k2)[1] for k1, k2 in k2s)
+    assert skew > 1.0
+    assert abs(phi1_gauss - phi1) > 0.4 * abs(phi1)
 
 
 @pytest.mark.parametrize("ce", ["biophysical-dm", "biophysical"])
@@ -131,10 +169,11 @@ def test_params_file_errors(tmp_path):
 
 @pytest.mark.slow
 def test_full_agrees_with_radau_on_the_same_bins():
-    """Full model vs Radau with the analytic Jacobian on the same bins (dx 0.04 h), shortened holds: 1e-3 F0."""
-    fc = load_fibre_config(overrides={"protocol.tiso": 1.0, "protocol.thold": 0.5, "biophysical.dx": 0.04,
-                                      "biophysical.dt": 2e-5, "biophysical.dt_hold": 2e-5})
+    """Full model vs Radau with the analytic Jacobian on the same bins (dx 0.04 h): the whole default stretch
+    protocol (10 s holds), 1e-3 F0 (measured 1.2e-4, at the onset from rest; docs/model.md §13.10)."""
+    fc = load_fibre_config(overrides={"biophysical.dx": 0.04, "biophysical.dt": 2e-5})
     tb, lb, _ = stretch_path(fc.protocol)
+    assert tb[1] == 10.0 and abs(tb[-1] - tb[-2] - 10.0) < 1e-9   # the issue's protocol, holds not shortened
     run = run_path("biophysical", fc, BP, tb, lb)
     tr = run.trajectory
     x0 = np.arange(-2.0, 14.0, 0.04)
