@@ -4,7 +4,7 @@ Written from the equations, not from jumpopt.pendulum: the FMM spline by its sec
 derivative at each end equal to that of the cubic through the end four knots, solved densely), body positions
 by explicit frame composition, M(theta) and G(theta) by central differences of positions and potential, moment
 arms by central differences of the path length with the active point set frozen, the muscles written out again.
-Integrated with scipy's Radau.
+Integrated with scipy's Radau (Hill) or BDF (biophysical).
 """
 from __future__ import annotations
 
@@ -207,8 +207,13 @@ def dm_rate(s, lmt, vmt, a, mus, p, ks=100.0):
     return [dfse, dq0, dq2 + 2 * Ld * q1, jon - joff, ddrx]
 
 
-def release(y0, ce, a, T=5.0, params=None, rtol=1e-9, atol=1e-11, t_eval=None):
-    """Integrate the free swing from state y0 (jumpopt's layout) with Radau: the scipy solution object."""
+def release(y0, ce, a, T=5.0, params=None, rtol=1e-9, atol=1e-11, t_eval=None, method="Radau"):
+    """Integrate the free swing from state y0 (jumpopt's layout) with Radau or BDF: the scipy solution object.
+
+    Use BDF for the biophysical muscle (docs/model.md §15.11): Radau's Newton iterates on its three coupled stages
+    reach states where the closure's variance is large, its exponent (clipped at 100) overflows and the steps
+    collapse (t = 0.243 s, TD premovement), or NaN-polluted steps are accepted; BDF runs the 5 s clean.
+    """
     leg = Leg()
     nst = 1 if ce == "hill" else 5
     h = 1e-4
@@ -250,5 +255,5 @@ def release(y0, ce, a, T=5.0, params=None, rtol=1e-9, atol=1e-11, t_eval=None):
         i = 2 + nst * m
         S[i:i + nst, i:i + nst] = 1
         S[i:i + nst, :2] = 1
-    return solve_ivp(f, (0.0, T), np.asarray(y0, float), method="Radau", rtol=rtol, atol=atol, jac_sparsity=S,
+    return solve_ivp(f, (0.0, T), np.asarray(y0, float), method=method, rtol=rtol, atol=atol, jac_sparsity=S,
                      dense_output=True, t_eval=t_eval)

@@ -1,4 +1,6 @@
-"""The pendulum release against an independent numpy/scipy statement (Radau, rtol 1e-8; docs/model.md §15.7).
+"""The pendulum release against an independent numpy/scipy statement (rtol 1e-8; docs/model.md §15.7, §15.11).
+
+Radau for hill, BDF for biophysical-dm (Radau's stage iterates overflow the closure there; §15.11).
 
 Both start from jumpopt's state at the release (hold and second phase); the shank angle must agree to 0.05 deg.
 The kernel's rows are interpolated with cubic Hermite polynomials in (knee_angle, knee_velocity).
@@ -24,7 +26,8 @@ def deviation(config, ce, condition, T):
     cp, y0, status = release_state(pc, ce, condition)
     assert status == "ok"
     params = None if ce == "hill" else tomllib.loads(PARAM_SETS["jf"].read_text())["parameters"]
-    sol = R.release(y0, ce, pc.activation, T=T, params=params, rtol=1e-8, atol=1e-10)
+    method = "Radau" if ce == "hill" else "BDF"
+    sol = R.release(y0, ce, pc.activation, T=T, params=params, rtol=1e-8, atol=1e-10, method=method)
     assert sol.status == 0
     _, rows, status, _ = integrate(cp, y0, T, (pc.activation, kernel.MODE_RELEASE, 0.0, 0.0), pc, pc.numerics.max_step)
     tr = trajectory_frame(rows)
@@ -38,8 +41,18 @@ def test_hill_first_swing_agrees_with_scipy():
     assert deviation("configs/pendulum-td.toml", "hill", "regular", 0.25) < 0.05
 
 
+def test_biophysical_first_swing_agrees_with_scipy():
+    """biophysical-dm, TD, after the pre-movement: the first 0.3 s (past the point where Radau stalled)."""
+    assert deviation("configs/pendulum-td.toml", "biophysical-dm", "premovement", 0.3) < 0.05
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("ce,condition", [("hill", "regular"), ("biophysical-dm", "premovement")])
-def test_whole_release_agrees_with_scipy(ce, condition):
-    """The whole 5 s release, TD, for hill and biophysical-dm (after the pre-movement): within 0.05 deg."""
-    assert deviation("configs/pendulum-td.toml", ce, condition, 5.0) < 0.05
+@pytest.mark.parametrize("config,ce,condition", [
+    ("configs/pendulum-td.toml", "hill", "regular"),
+    ("configs/pendulum-td.toml", "biophysical-dm", "premovement"),
+    ("configs/pendulum-td.toml", "biophysical-dm", "regular"),
+    ("configs/pendulum-cp.toml", "biophysical-dm", "premovement"),
+])
+def test_whole_release_agrees_with_scipy(config, ce, condition):
+    """The whole 5 s release for hill and biophysical-dm (TD both conditions, CP premovement): within 0.05 deg."""
+    assert deviation(config, ce, condition, 5.0) < 0.05
