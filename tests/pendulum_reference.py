@@ -210,9 +210,8 @@ def dm_rate(s, lmt, vmt, a, mus, p, ks=100.0):
 def release(y0, ce, a, T=5.0, params=None, rtol=1e-9, atol=1e-11, t_eval=None, method="Radau"):
     """Integrate the free swing from state y0 (jumpopt's layout) with Radau or BDF: the scipy solution object.
 
-    Use BDF for the biophysical muscle (docs/model.md §15.11): Radau's Newton iterates on its three coupled stages
-    reach states where the closure's variance is large, its exponent (clipped at 100) overflows and the steps
-    collapse (t = 0.243 s, TD premovement), or NaN-polluted steps are accepted; BDF runs the 5 s clean.
+    Use BDF for the biophysical muscle (docs/model.md §15.11): with Radau the length constraint overflows in its
+    Newton iterates and the steps collapse (t = 0.243 s, TD, premovement); BDF runs the 5 s with no overflow.
     """
     leg = Leg()
     nst = 1 if ce == "hill" else 5
