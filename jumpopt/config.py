@@ -657,8 +657,9 @@ class FibreConfig:
         self.biophysical.validate("biophysical")
 
 
-def load_fibre_config(path: str | Path | None = None, overrides: dict | None = None) -> FibreConfig:
-    """A FibreConfig from a TOML file (None: defaults) with dotted overrides; errors name the file and key."""
+def load_task_config(cls, path: str | Path | None = None, overrides: dict | None = None):
+    """A task config of dataclass `cls` (fibre, pendulum) from a TOML file (None: defaults) with dotted
+    overrides; validated, errors name the file and key."""
     data, base = {}, Path(".")
     if path is not None:
         path = Path(path)
@@ -680,8 +681,13 @@ def load_fibre_config(path: str | Path | None = None, overrides: dict | None = N
                 raise ConfigError(f"{key}: {part} is not a section")
         node[parts[-1]] = list(value) if isinstance(value, tuple) else value
     try:
-        config = dataclasses.replace(_build(FibreConfig, data, ""), base_dir=str(base))
+        config = dataclasses.replace(_build(cls, data, ""), base_dir=str(base))
         config.validate()
     except ConfigError as exc:
         raise ConfigError(f"{path}: {exc}" if path is not None else str(exc)) from None
     return config
+
+
+def load_fibre_config(path: str | Path | None = None, overrides: dict | None = None) -> FibreConfig:
+    """A FibreConfig from a TOML file (None: defaults) with dotted overrides; errors name the file and key."""
+    return load_task_config(FibreConfig, path, overrides)

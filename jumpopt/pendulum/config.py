@@ -1,12 +1,10 @@
 """The pendulum task's config: its own schema (TOML -> frozen dataclasses), separate from the jump's (docs/model.md §15.9)."""
 from __future__ import annotations
 
-import dataclasses
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..config import THICK_VARIANTS, _build, _choice, _positive
+from ..config import THICK_VARIANTS, _choice, _positive, load_task_config
 from ..errors import ConfigError
 
 PENDULUM_CE_MODELS = ("hill", "biophysical-dm")
@@ -107,29 +105,4 @@ class PendulumConfig:
 
 def load_pendulum_config(path: str | Path | None = None, overrides: dict | None = None) -> PendulumConfig:
     """A PendulumConfig from a TOML file (None: defaults) with dotted overrides; errors name the file and key."""
-    data, base = {}, Path(".")
-    if path is not None:
-        path = Path(path)
-        try:
-            data = tomllib.loads(path.read_text())
-        except FileNotFoundError:
-            raise ConfigError(f"{path}: config file not found") from None
-        except OSError as exc:
-            raise ConfigError(f"{path}: cannot read ({exc.strerror})") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise ConfigError(f"{path}: not valid TOML ({exc})") from None
-        base = path.resolve().parent
-    for key, value in (overrides or {}).items():
-        parts = key.split(".")
-        node = data
-        for part in parts[:-1]:
-            node = node.setdefault(part, {})
-            if not isinstance(node, dict):
-                raise ConfigError(f"{key}: {part} is not a section")
-        node[parts[-1]] = list(value) if isinstance(value, tuple) else value
-    try:
-        config = dataclasses.replace(_build(PendulumConfig, data, ""), base_dir=str(base))
-        config.validate()
-    except ConfigError as exc:
-        raise ConfigError(f"{path}: {exc}" if path is not None else str(exc)) from None
-    return config
+    return load_task_config(PendulumConfig, path, overrides)
