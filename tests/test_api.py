@@ -71,10 +71,17 @@ def test_imports_go_one_way_model_never_imports_config():
 
 
 def test_every_registered_ce_model_has_its_options_entry():
-    """The numba-free CE_OPTIONS (read by validation) names exactly the registry's CE models and real sections."""
+    """Each CE_TABLE line names a real config section (or None) and a kernel module that defines the seam."""
+    import ast
+    import importlib.util
+
     from jumpopt.config import Config
-    from jumpopt.model.ce_options import CE_OPTIONS
-    from jumpopt.simulate.registry import CE_MODELS
-    assert set(CE_OPTIONS) == set(CE_MODELS)
+    from jumpopt.model.ce_options import CE_TABLE
     sections = {f for f in Config.__dataclass_fields__}
-    assert all(s is None or s in sections for s in CE_OPTIONS.values())
+    for name, (section, module) in CE_TABLE.items():
+        assert section is None or section in sections, name
+        spec = importlib.util.find_spec(f"jumpopt.simulate.{module}")
+        assert spec is not None, name
+        tree = ast.parse(open(spec.origin).read())
+        defined = {n.name for n in tree.body if isinstance(n, ast.FunctionDef)}
+        assert {"rhs", "advance", "setup"} <= defined, (name, module)
