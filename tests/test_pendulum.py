@@ -8,7 +8,7 @@ import pytest
 from scipy.optimize import brentq
 
 from jumpopt.cli import main
-from jumpopt.pendulum import geometry as G, load_pendulum_config, muscle as U, release_state, run
+from jumpopt.pendulum import geometry as G, load_pendulum_config, moments, muscle as U, release_state, run, simulate
 
 TD = "configs/pendulum-td.toml"
 CP = "configs/pendulum-cp.toml"
@@ -65,13 +65,49 @@ def test_hill_has_no_history_dependence(config):
     assert report["regular"]["fse_deg"] == pytest.approx(124.15 if config == TD else 67.37, abs=0.05)
 
 
+def variance(rows):
+    """(Q0, variance Q2/Q0 - (Q1/Q0)^2) per row and muscle of the DM kernel's rows."""
+    Q = moments(rows)
+    q0 = Q[..., 0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return q0, Q[..., 2] / q0 - (Q[..., 1] / q0) ** 2
+
+
 @pytest.mark.parametrize("config,bound", [(TD, 1.5), (CP, 5.0)])
 def test_biophysical_dm_pre_movement_increases_fse(config, bound):
-    """biophysical-dm, JF set: delta FSE > 1.5 deg (TD) and > 5 deg (CP); the pre-movement lowers the first minimum."""
-    report, _, status = run(load_pendulum_config(config), "biophysical-dm", "both")
-    assert status == "ok"
-    assert report["delta_fse_deg"] > bound
-    assert report["premovement"]["first_min_deg"] < report["regular"]["first_min_deg"] - 0.5 * bound
+    """biophysical-dm, JF set: delta FSE > 1.5 deg (TD) and > 5 deg (CP); the pre-movement lowers the first minimum.
+    Over the whole protocol (hold, second phase, release; every accepted step) each muscle keeps a consistent moment
+    state: Q0 > 0 and the closure's variance far above its 1e-8 floor (it starts at w^2 = 0.0278 h^2)."""
+    pc = load_pendulum_config(config)
+    fse = {}
+    for condition in ("regular", "premovement"):
+        phases = []
+        r = simulate(pc, "biophysical-dm", condition, phases=phases)
+        assert r.status == "ok"
+        fse[condition] = r.report
+        for rows in phases:
+            q0, var = variance(rows)
+            assert q0.min() > 0.0
+            assert var.min() > 0.01, (condition, var.min(axis=0))
+    assert fse["premovement"]["fse_deg"] - fse["regular"]["fse_deg"] > bound
+    assert fse["premovement"]["first_min_deg"] < fse["regular"]["first_min_deg"] - 0.5 * bound
+
+
+def test_dm_hold_from_zero_tendon_force_loses_the_variance():
+    """The cause of the old defect (docs/model.md §15.8): a hold started at fse = 0 (`protocol.start = "fse0"`)
+    puts bifemlh, whose passive force (0.50 Fmax at l~M 1.49) exceeds its tendon force, into F_M = max(fse/cos a -
+    F_pe, 0) = 0, so the algebraic Q1 = -ps Q0 (mean strain -1 h) while new bridges attach at x = 0: Q2 < Q1^2/Q0
+    and the variance sits on its floor; the equilibrium start keeps it at the isometric 0.0276."""
+    over = {"protocol.second": 0.0}
+    out = {}
+    for start in ("fse0", "equilibrium"):
+        pc = load_pendulum_config(TD, {**over, "protocol.start": start})
+        phases = []
+        release_state(pc, "biophysical-dm", "regular", phases=phases)
+        q0, var = variance(phases[0])
+        out[start] = var[-1]
+    assert out["fse0"][0] < 0.0 and out["equilibrium"][0] == pytest.approx(0.0276, abs=2e-4)
+    assert out["fse0"][1:] == pytest.approx(out["equilibrium"][1:], abs=1e-3)
 
 
 def test_cli_json_keys_trajectory_and_plot(capsys, tmp_path):
@@ -104,6 +140,7 @@ def test_cli_json_keys_trajectory_and_plot(capsys, tmp_path):
     (("--set", "speed=3"), "speed: unknown key"),
     (("--set", "activation=2"), "activation: expected a number in (0, 1]"),
     (("--set", "protocol.amplitudes=[0.1]"), "protocol.amplitudes: expected 5 non-negative numbers"),
+    (("--set", "protocol.start=zero"), "protocol.start"),
 ])
 def test_bad_input_is_one_line_exit_2(capsys, argv, text):
     """An unknown condition, CE or config field: one line on stderr, exit code 2."""

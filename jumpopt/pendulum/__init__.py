@@ -82,19 +82,26 @@ def pack(pc: PendulumConfig, ce: str, bp: np.ndarray | None = None) -> np.ndarra
 
 
 def initial_state(pc: PendulumConfig, ce: str, cp: np.ndarray) -> np.ndarray:
-    """State at the start of the hold: theta0, 0, and per muscle fse0 (Hill) or [fse0, F_M/Fscale, 0, 0, 0] (DM)."""
+    """State at the start of the hold (docs/model.md §15.8): theta0, 0, and per muscle fse (Hill) or
+    [fse, Q0, Q2, N_on, DRX] (DM). `protocol.start = "equilibrium"`: fse at the muscle's static equilibrium
+    (`muscle.isometric_fse`), Q0 = F_M/Fscale (Q1 = 0), Q2 = w^2 Q0 (the attachment Gaussian's spread), N_on = DRX = 0;
+    `"fse0"`: fse = protocol.fse0, Q0 = F_M/Fscale, Q2 = N_on = DRX = 0 (the tutorial's literal guess)."""
     nst = 1 if ce == "hill" else U.N_DM
     y = np.zeros(KN.Y_MUS + nst * G.NMP)
     y[0] = pc.theta0
     gp = cp[KN.C_GP:KN.C_MP]
     mp = cp[KN.C_MP:KN.C_BP].reshape((G.NMP, U.NMPAR))
+    eq = pc.protocol.start == "equilibrium"
     for m in range(G.NMP):
         i = KN.Y_MUS + nst * m
-        y[i] = pc.protocol.fse0
+        lmt = G.muscle_path(gp, m, pc.theta0)[0]
+        fse = U.isometric_fse(lmt, pc.activation, mp[m, 1], mp[m, 2], mp[m, 3]) if eq else pc.protocol.fse0
+        y[i] = fse
         if ce != "hill":
-            lmt = G.muscle_path(gp, m, pc.theta0)[0]
-            lm, ca = U.fibre_geometry(pc.protocol.fse0, lmt, mp[m, 1], mp[m, 2], mp[m, 3])
-            y[i + 1] = U.ce_force(pc.protocol.fse0, lm, ca) / cp[KN.C_BP + B.BP_FSCALE]
+            lm, ca = U.fibre_geometry(fse, lmt, mp[m, 1], mp[m, 2], mp[m, 3])
+            y[i + 1] = U.ce_force(fse, lm, ca) / cp[KN.C_BP + B.BP_FSCALE]
+            if eq:
+                y[i + 2] = cp[KN.C_BP + B.BP_W] ** 2 * y[i + 1]
     return y
 
 
@@ -115,21 +122,31 @@ def integrate(cp, y0, duration, drive, pc: PendulumConfig, hmax: float):
                                                   "rhs": int(info[K.I_RHS])}
 
 
-def release_state(pc: PendulumConfig, ce: str, condition: str, cp: np.ndarray | None = None):
-    """(cp, state at the release, status): the hold and the second phase of `condition`."""
+def release_state(pc: PendulumConfig, ce: str, condition: str, cp: np.ndarray | None = None, phases: list | None = None):
+    """(cp, state at the release, status): the hold and the second phase of `condition` (their rows appended to
+    `phases` if given)."""
     check_ce(ce)
     check_condition(condition)
     cp = pack(pc, ce) if cp is None else cp
     a, pr = pc.activation, pc.protocol
     y = initial_state(pc, ce, cp)
-    y, _, st1, _ = integrate(cp, y, pr.hold, (a, KN.MODE_HOLD, 0.0, pr.frequency), pc, pc.numerics.max_step_hold)
+    y, rows, st1, _ = integrate(cp, y, pr.hold, (a, KN.MODE_HOLD, 0.0, pr.frequency), pc, pc.numerics.max_step_hold)
+    if phases is not None:
+        phases.append(rows)
     st2 = "ok"
     if pr.second > 0:
         scale = 1.0 if condition == "premovement" else 0.0
         hmax = pc.numerics.max_step if scale else pc.numerics.max_step_hold
-        y, _, st2, _ = integrate(cp, y, pr.second, (a, KN.MODE_PREMOVE, scale, pr.frequency), pc, hmax)
+        y, rows, st2, _ = integrate(cp, y, pr.second, (a, KN.MODE_PREMOVE, scale, pr.frequency), pc, hmax)
+        if phases is not None:
+            phases.append(rows)
     y[0], y[1] = pc.theta0, 0.0
     return cp, y, next((s for s in (st1, st2) if s != "ok"), "ok")
+
+
+def moments(rows) -> np.ndarray:
+    """(rows, 5, 3) array of Q0, Q1, Q2 per muscle from the kernel's rows (biophysical-dm; zeros for hill)."""
+    return rows[:, K.RDIAG + KN.O_MOM:K.RDIAG + KN.NOUT].reshape((-1, G.NMP, 3))
 
 
 def shank_angle(theta):
@@ -163,11 +180,14 @@ def metrics(t, phi) -> dict:
     return {"fse_deg": float(np.max(phi) - min(np.min(phi), mn)), "first_min_deg": mn, "first_min_time": tm}
 
 
-def simulate(pc: PendulumConfig, ce: str, condition: str) -> PendulumRun:
-    """Hold, second phase and release for one condition: the release trajectory and its report."""
-    cp, y0, status0 = release_state(pc, ce, condition)
+def simulate(pc: PendulumConfig, ce: str, condition: str, phases: list | None = None) -> PendulumRun:
+    """Hold, second phase and release for one condition: the release trajectory and its report (every phase's rows
+    appended to `phases` if given)."""
+    cp, y0, status0 = release_state(pc, ce, condition, phases=phases)
     _, rows, status, info = integrate(cp, y0, pc.protocol.release, (pc.activation, KN.MODE_RELEASE, 0.0, 0.0), pc,
                                       pc.numerics.max_step)
+    if phases is not None:
+        phases.append(rows)
     frame = trajectory_frame(rows)
     report = {"ce": ce, "condition": condition, **metrics(frame["t"].to_numpy(), frame["shank_angle"].to_numpy())}
     return PendulumRun(frame, report, status0 if status0 != "ok" else status, info)

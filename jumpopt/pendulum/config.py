@@ -10,6 +10,7 @@ from ..errors import ConfigError
 PENDULUM_CE_MODELS = ("hill", "biophysical-dm")
 CONDITIONS = ("regular", "premovement")
 COUPLER_MODES = ("consistent", "tutorial")
+START_MODES = ("equilibrium", "fse0")
 
 
 @dataclass(frozen=True)
@@ -21,7 +22,8 @@ class PendulumProtocol:
     release: float = 5.0              # s, free swing
     frequency: float = 5.0            # Hz, pre-movement l_MT oscillation
     amplitudes: tuple[float, ...] = (0.0, 0.0, 0.1, 0.2, 0.0)   # AMP per muscle (bifemlh ... med_gas)
-    fse0: float = 0.0                 # initial tendon force (Fmax) of the hold
+    start: str = "equilibrium"        # hold start: each muscle's isometric equilibrium, or fse = fse0 (docs/model.md §15.8)
+    fse0: float = 0.0                 # initial tendon force (Fmax) of the hold when start = "fse0"
 
     def validate(self, p: str) -> None:
         """Check ranges."""
@@ -29,6 +31,7 @@ class PendulumProtocol:
             _positive(f"{p}.{name}", getattr(self, name))
         _positive(f"{p}.second", self.second, strict=False)
         _positive(f"{p}.fse0", self.fse0, strict=False)
+        _choice(f"{p}.start", self.start, START_MODES)
         if len(self.amplitudes) != 5 or any(a < 0 for a in self.amplitudes):
             raise ConfigError(f"{p}.amplitudes: expected 5 non-negative numbers (bifemlh, bifemsh, rect_fem, "
                               f"vas_int, med_gas), got {list(self.amplitudes)!r}")

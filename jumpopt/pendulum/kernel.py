@@ -6,7 +6,7 @@ is unused (tb = [0, T], lb = [0, 0]). State y = [theta, theta', muscle blocks] (
 Q0, Q2, Non, DRX per muscle). drive = [a, mode, amplitude scale, frequency]: mode 0 releases the knee
 (M theta'' + M'/2 theta'^2 = G + sum F_T r), mode 1 holds it at theta (all muscles isometric), mode 2 is the second
 phase: the skeleton held, only muscles with a pre-movement amplitude integrated, each with
-l_MT = l_MT0 (1 + s AMP (1 - cos 2 pi f t)). The scalar returned is theta; `out` = theta', fse x 5, l_MT x 5.
+l_MT = l_MT0 (1 + s AMP (1 - cos 2 pi f t)). The scalar returned is theta; `out` = theta', fse x 5, l_MT x 5, (Q0, Q1, Q2) x 5.
 """
 import math
 
@@ -25,7 +25,8 @@ C_BP = C_MP + G.NMP * U.NMPAR
 N_CP = C_BP + B.N_BP
 MODE_RELEASE, MODE_HOLD, MODE_PREMOVE = 0, 1, 2
 Y_MUS = 2
-NOUT = 1 + 2 * G.NMP
+O_MOM = 1 + 2 * G.NMP          # out[O_MOM + 3 m ...]: Q0, Q1, Q2 of muscle m (biophysical-dm; 0 for hill)
+NOUT = O_MOM + 3 * G.NMP
 
 
 @njit(MUSCLE_RHS_SIG, cache=True)
@@ -54,14 +55,23 @@ def rhs(t, y, l, v, drive, cp, dy, out):
                     dy[i + j] = 0.0
                 out[1 + m] = y[i]
                 out[1 + G.NMP + m] = lmt
+                if ce != CE_HILL:
+                    out[O_MOM + 3 * m] = y[i + 1]
+                    out[O_MOM + 3 * m + 1] = U.dm_q1(y, i, lmt, mp, m, bp)
+                    out[O_MOM + 3 * m + 2] = y[i + 2]
                 continue
             w = 2.0 * math.pi * drive[3]
             vmt = lmt * amp * w * math.sin(w * t)
             lmt = lmt * (1.0 + amp * (1.0 - math.cos(w * t)))
         if ce == CE_HILL:
             fse = U.hill_rhs(y, i, lmt, vmt, act, mp, m, dy)
+            out[O_MOM + 3 * m] = out[O_MOM + 3 * m + 1] = out[O_MOM + 3 * m + 2] = 0.0
         else:
-            fse = U.dm_rhs(y, i, lmt, vmt, act, mp, m, bp, cp[H_KS], cp[H_CONS] != 0.0, dy)
+            fq = U.dm_rhs(y, i, lmt, vmt, act, mp, m, bp, cp[H_KS], cp[H_CONS] != 0.0, dy)
+            fse = fq[0]
+            out[O_MOM + 3 * m] = y[i + 1]
+            out[O_MOM + 3 * m + 1] = fq[1]
+            out[O_MOM + 3 * m + 2] = y[i + 2]
         torque -= max(fse, 0.0) * mp[m, U.MP_FMAX] * dl
         out[1 + m] = fse
         out[1 + G.NMP + m] = lmt

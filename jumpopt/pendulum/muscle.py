@@ -80,6 +80,30 @@ def tendon_rate(vmt, vm, cos_a, lts):
 
 
 @njit(cache=True)
+def isometric_fse(lmt, act, lmo, lts, alpha0):
+    """fse of the static equilibrium at l_MT: fse/cos alpha = F_pe(l~M) + act FL(l~M) F~v(0), F~v(0) = e4 + e1 asinh(e3)
+    (the Hill CE at rest; the hold's start, docs/model.md §15.8). Bisection on fse >= 0."""
+    e1, _, e3, e4 = FV_E
+    fv0 = e4 + e1 * math.asinh(e3)
+    lo, hi = 0.0, 1.0
+    for _ in range(60):
+        lm, ca = fibre_geometry(hi, lmt, lmo, lts, alpha0)
+        if hi / ca - passive_force(lm) - act * force_length(lm) * fv0 > 0.0:
+            break
+        lo, hi = hi, 2.0 * hi
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        lm, ca = fibre_geometry(mid, lmt, lmo, lts, alpha0)
+        if mid / ca - passive_force(lm) - act * force_length(lm) * fv0 > 0.0:
+            hi = mid
+        else:
+            lo = mid
+        if hi - lo < 1e-15:
+            break
+    return 0.5 * (lo + hi)
+
+
+@njit(cache=True)
 def hill_rhs(y, i, lmt, vmt, act, mp, m, dy):
     """Hill CE of muscle m, state fse at y[i]: dfse/dt into dy[i]; returns fse (§15.5)."""
     fse = y[i]
@@ -94,13 +118,12 @@ def hill_rhs(y, i, lmt, vmt, act, mp, m, dy):
 @njit(cache=True)
 def dm_rhs(y, i, lmt, vmt, act, mp, m, bp, ks, conserving, dy):
     """Biophysical DM CE of muscle m (whole muscle, crossbridge B.8), states y[i:i+5] = fse, Q0, Q2, Non, DRX;
-    rates into dy; returns fse (§15.6). Q1 is algebraic: Q1 = F_M/Fscale - ps Q0."""
+    rates into dy; returns (fse, Q1) (§15.6). Q1 is algebraic: Q1 = F_M/Fscale - ps Q0."""
     fse, q0, q2, non, drx = y[i], y[i + 1], y[i + 2], y[i + 3], y[i + 4]
     lmo, lts = mp[m, MP_LMO], mp[m, MP_LTS]
     lm, ca = fibre_geometry(fse, lmt, lmo, lts, mp[m, MP_ALPHA0])
     fs, ps, g = bp[B.BP_FSCALE], bp[B.BP_PS], bp[B.BP_GAMMA]
-    fm = ce_force(fse, lm, ca)
-    q1 = fm / fs - ps * q0
+    q1 = ce_force(fse, lm, ca) / fs - ps * q0
     ntot = B.n_total(act, force_length(lm))
     dq0, dq1i, dq2i = B.dm_rates(non, q0, q1, q2, drx, bp[B.BP_F], bp[B.BP_W], bp[B.BP_K11], bp[B.BP_K12],
                                  bp[B.BP_K21], bp[B.BP_K22])
@@ -113,4 +136,11 @@ def dm_rhs(y, i, lmt, vmt, act, mp, m, bp, ks, conserving, dy):
     dy[i + 2] = dq2i + 2.0 * ld * q1
     dy[i + 3] = B.thin_rate(non, q0, ntot, 1.0, bp[B.BP_KON], bp[B.BP_KOFF], bp[B.BP_KCOOP])
     dy[i + 4] = B.thick_rate(drx, q0, dq0, fxb, ntot, bp[B.BP_J1], bp[B.BP_J2], bp[B.BP_JF], conserving)
-    return fse
+    return fse, q1
+
+
+@njit(cache=True)
+def dm_q1(y, i, lmt, mp, m, bp):
+    """The algebraic first moment Q1 = F_M/Fscale - ps Q0 of the DM muscle m with states at y[i] (§15.6)."""
+    lm, ca = fibre_geometry(y[i], lmt, mp[m, MP_LMO], mp[m, MP_LTS], mp[m, MP_ALPHA0])
+    return ce_force(y[i], lm, ca) / bp[B.BP_FSCALE] - bp[B.BP_PS] * y[i + 1]
