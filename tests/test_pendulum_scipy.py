@@ -46,13 +46,20 @@ def test_biophysical_first_swing_agrees_with_scipy():
     assert deviation("configs/pendulum-td.toml", "biophysical-dm", "premovement", 0.3) < 0.05
 
 
+def test_biophysical_cp_regular_first_swing_agrees_with_scipy():
+    """biophysical-dm, CP (a = 0.06, theta0 = -0.3), regular: the first 0.3 s (through the first minimum)."""
+    assert deviation("configs/pendulum-cp.toml", "biophysical-dm", "regular", 0.3) < 0.05
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("config,ce,condition", [
     ("configs/pendulum-td.toml", "hill", "regular"),
+    ("configs/pendulum-cp.toml", "hill", "regular"),
     ("configs/pendulum-td.toml", "biophysical-dm", "premovement"),
     ("configs/pendulum-td.toml", "biophysical-dm", "regular"),
     ("configs/pendulum-cp.toml", "biophysical-dm", "premovement"),
+    ("configs/pendulum-cp.toml", "biophysical-dm", "regular"),
 ])
 def test_whole_release_agrees_with_scipy(config, ce, condition):
-    """The whole 5 s release for hill and biophysical-dm (TD both conditions, CP premovement): within 0.05 deg."""
+    """The whole 5 s release for hill (TD, CP) and biophysical-dm (TD and CP, both conditions): within 0.05 deg."""
     assert deviation(config, ce, condition, 5.0) < 0.05
