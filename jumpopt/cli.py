@@ -454,6 +454,17 @@ def cmd_pendulum_fit(args) -> int:
     return 0
 
 
+def cmd_bench(args) -> int:
+    """jumpopt bench: per-model speed on one jump, GA throughput and compile time (docs/model.md §8)."""
+    from . import bench
+    models = [m.strip() for m in args.models.split(",") if m.strip()] if args.models else None
+    if args.repeats < 1:
+        raise JumpoptError(f"--repeats: expected a positive integer, got {args.repeats}")
+    report = bench.run_bench(models, args.repeats, ga=not args.no_ga, compile_time=not args.no_compile)
+    print(json.dumps(report, indent=2) if args.json else bench.format_report(report))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with all sub-commands."""
     parser = _Parser(prog="jumpopt", description="Squat-jump simulation and optimisation.")
@@ -567,6 +578,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--free", default="f,k11,k21,k22", help="free parameters, from f,k11,k21,k22,JF")
     p.add_argument("--json", action="store_true", help="print the result as one JSON object")
     p.set_defaults(func=cmd_pendulum_fit)
+
+    p = sub.add_parser("bench", help="speed: ms per jump of every CE model, GA throughput, compile time")
+    p.add_argument("--models", metavar="M1,M2", help="hill-adaptive,hill-heun,huxley,huxley-fast,huxley-dm (default all)")
+    p.add_argument("--repeats", type=int, default=11, help="timed runs per model (median; the reference: one)")
+    p.add_argument("--no-ga", action="store_true", help="leave out the GA throughput")
+    p.add_argument("--no-compile", action="store_true", help="leave out the cold compile (a fresh process)")
+    p.add_argument("--json", action="store_true", help="print the report as one JSON object")
+    p.set_defaults(func=cmd_bench)
     return parser
 
 

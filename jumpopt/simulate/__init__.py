@@ -38,7 +38,7 @@ class Simulator:
         self.ce = get_ce_model(config.model.muscle)
         self.setup = self.ce.setup(config, self.arrays, self.init)
         ic = config.integrator
-        self._kernel = I.dopri5 if ic.method == "adaptive" else I.heun
+        self.method = I.METHODS[ic.method]
         y0 = np.zeros(L.N_SHARED + self.setup.y_ce.size)
         y0[L.Y_PHI:L.Y_PHI + 4] = self.init.phi
         y0[L.Y_PHID:L.Y_PHID + 4] = self.init.phid
@@ -47,14 +47,16 @@ class Simulator:
         self.y0 = y0
         self.mp = self.arrays.mp.copy()
         self.mp[:, MP_STIM0] = self.init.stim0
-        self.iopts = np.zeros(I.N_IOPTS, dtype=np.int64)
-        self.iopts[I.IO_SWITCH_MODE] = 1 if (ic.switch_mode == "breakpoint" or ic.method == "adaptive") else 0
+        # the fixed integer options, then the indices of the snapshot states
+        self.iopts = np.zeros(I.N_IOPTS + self.setup.snap_idx.size, dtype=np.int64)
+        self.iopts[I.N_IOPTS:] = self.setup.snap_idx
+        self.iopts[I.IO_SWITCH_MODE] = 1 if (ic.switch_mode == "breakpoint" or self.method.always_breakpoint) else 0
         self.iopts[I.IO_TAKEOFF] = int(ic.takeoff_detection)
         self.iopts[I.IO_MAX_STEPS] = ic.max_steps
         self.iopts[I.IO_SNAP_EVERY] = self.setup.snap_every
-        self.hold_rest = ic.method == "adaptive" and ic.hold_rest and is_static(config)
+        self.hold_rest = not self.method.fixed_step and ic.hold_rest and is_static(config)
         self.record_dt = ic.record_dt
-        if ic.method == "heun" and ic.record_dt > 0:
+        if self.method.fixed_step and ic.record_dt > 0:
             self.record_dt = max(1, round(ic.record_dt / ic.dt)) * ic.dt   # rows land on steps
 
     def _options(self, t_max: float, record: bool, t_off: float = 0.0) -> np.ndarray:
@@ -72,7 +74,6 @@ class Simulator:
         opts[I.O_H_MIN] = ic.h_min
         opts[I.O_H_MAX] = self.setup.max_step
         opts[I.O_H0] = min(ic.h0, self.setup.max_step)
-        opts[I.O_G] = self.arrays.sp[SP_G]
         opts[I.O_T_OFF] = t_off
         return opts
 
@@ -88,19 +89,19 @@ class Simulator:
         self.iopts[I.IO_MAX_REC] = n_rec
         mp = self.mp.copy()
         mp[:, MP_SWITCH] = T
-        y_out = np.empty_like(self.y0)
-        z_out = np.empty_like(self.setup.z)
+        y_out = self.y0.copy()                # the initial state in, the state at the stop out
+        z_out = self.setup.z.copy()
         info = np.zeros(I.N_INFO)
         n_snap = 0
         if record and self.setup.snap_every > 0:
-            steps = t_max / (self.config.integrator.dt if self.config.integrator.method == "heun" else 1e-4)
+            steps = t_max / (self.config.integrator.dt if self.method.fixed_step else 1e-4)
             n_snap = int(steps / self.setup.snap_every) + 2
         self.iopts[I.IO_MAX_SNAP] = n_snap
         snap = np.zeros((max(n_snap, 1), 1 + self.setup.snap_idx.size))
         t_off, T_kernel = (rest_clock(T) if self.hold_rest else (0.0, T))
-        self._kernel(self.ce.rhs, self.ce.advance, self.y0, self.setup.z, T_kernel, self.init.stim0, self.arrays.sp,
-                     mp, self.setup.cp, self.arrays.ip, self._options(t_max - t_off, record, t_off), self.iopts, y_out,
-                     z_out, rec, info, self.setup.snap_idx, snap)
+        model = (self.arrays.sp, mp, self.setup.cp, self.arrays.ip)
+        self.method.kernel(self.ce.rhs, self.ce.advance, model, y_out, z_out, np.ascontiguousarray(T_kernel, float),
+                           self.init.stim0, self._options(t_max - t_off, record, t_off), self.iopts, rec, snap, info)
         result = self._result(T, info, y_out, z_out, rec if record else None)
         if n_snap and self.ce.snapshots is not None:
             result = dataclasses.replace(result, snapshots=self.ce.snapshots(snap[:int(info[I.I_N_SNAP])], self.setup))

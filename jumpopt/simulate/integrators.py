@@ -21,8 +21,15 @@ by the Illinois method on the event function. Its clock may be offset: with opts
 times are given relative to t_off, the state is held (exactly at rest) until then, and every reported time
 (trajectory rows, t_stop, motion onset) is absolute; the Simulator uses this for a start at rest (docs/model.md §8).
 A stall (max_steps or h < h_min) ends as ST_STEP_CAP.
+
+One driver (docs/model.md §8): `Run` (start, commit, record, snapshot, finish) is shared by both methods, which
+only add their step (scipy's OdeSolver.step / _step_impl split); the method is picked by name from METHODS.
+Kernel call: kernel(rhs, advance, model = (sp, mp, cp, ip), y, z, t_switch, stim0, opts, iopts, rec, snap, info);
+y and z hold the initial state on entry and the state at the stop on return; iopts ends with the indices of the
+ODE states copied into the snapshot rows.
 """
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit, types
@@ -32,6 +39,7 @@ from .layout import (
     IV,
     M2,
     N_SHARED,
+    NM,
     NW,
     RHS_TYPE,
     ST_LCEREL_OUT,
@@ -43,23 +51,45 @@ from .layout import (
     W_COMY,
     W_FY,
     W_LCEREL,
+    Layout,
     V,
 )
 
-# option vectors
-O_DT, O_T_MAX, O_RECORD_DT, O_LCEREL_MIN, O_LCEREL_MAX, O_MOTION, O_RTOL, O_ATOL, O_H_MIN, O_H0, O_G, O_H_MAX, O_T_OFF = range(13)
-N_OPTS = 13
-IO_SWITCH_MODE, IO_TAKEOFF, IO_MAX_STEPS, IO_MAX_REC, IO_SNAP_EVERY, IO_MAX_SNAP = range(6)
-N_IOPTS = 6
-# info vector (output)
-(I_STATUS, I_T_STOP, I_N_STEPS, I_N_REJECTED, I_N_RHS, I_T_MOTION, I_Y_LAST, I_N_REC, I_TAKEOFF,
- I_COMY, I_COMVY, I_N_SNAP) = range(12)
-N_INFO = 12
-REC_COLS = 1 + N_SHARED + NW
+# the integrators' vectors, each from one list of fields (docs/model.md §8)
+OPTS = Layout("opts", [(f, 1) for f in ("dt", "t_max", "record_dt", "lcerel_min", "lcerel_max", "motion", "rtol", "atol",
+                                        "h_min", "h0", "h_max", "t_off")])
+IOPTS = Layout("iopts", [(f, 1) for f in ("switch_mode", "takeoff", "max_steps", "max_rec", "snap_every", "max_snap")])
+INFO = Layout("info", [(f, 1) for f in ("status", "t_stop", "n_steps", "n_rejected", "n_rhs", "t_motion", "y_last",
+                                        "n_rec", "comy", "comvy", "n_snap")])
+(O_DT, O_T_MAX, O_RECORD_DT, O_LCEREL_MIN, O_LCEREL_MAX, O_MOTION, O_RTOL, O_ATOL, O_H_MIN, O_H0, O_H_MAX,
+ O_T_OFF) = (OPTS[f] for f, _ in OPTS.fields)
+N_OPTS = OPTS.size
+IO_SWITCH_MODE, IO_TAKEOFF, IO_MAX_STEPS, IO_MAX_REC, IO_SNAP_EVERY, IO_MAX_SNAP = (IOPTS[f] for f, _ in IOPTS.fields)
+N_IOPTS = IOPTS.size                 # the snapshot indices follow
+(I_STATUS, I_T_STOP, I_N_STEPS, I_N_REJECTED, I_N_RHS, I_T_MOTION, I_Y_LAST, I_N_REC, I_COMY, I_COMVY,
+ I_N_SNAP) = (INFO[f] for f, _ in INFO.fields)
+N_INFO = INFO.size
+REC_COLS = 1 + N_SHARED + NW         # trajectory row: t, the shared states, w
 
 EV_NONE, EV_TAKEOFF, EV_GUARD = 0, 1, 2
+# the driver's own counters (Run.cnt) and clocks (Run.clk)
+C_REC, C_SNAP, C_RHS, C_ACC, C_REJ, C_STATUS, C_EVENT = range(7)
+K_T_MOTION, K_Y_LAST, K_T_STOP = range(3)
 
-INTEGRATOR_SIG = types.int64(RHS_TYPE, ADVANCE_TYPE, V, V, V, V, V, M2, V, IV, V, IV, V, V, M2, V, IV, M2)
+MODEL = types.Tuple((V, M2, V, IV))  # (sp, mp, cp, ip)
+INTEGRATOR_SIG = types.int64(RHS_TYPE, ADVANCE_TYPE, MODEL, V, V, V, V, V, IV, M2, M2, V)
+
+
+@njit(cache=True)
+def call_rhs(rhs, model, t, y, z, stim, dy, w):
+    """rhs(t, y, z, stim) of the model tuple (sp, mp, cp, ip): derivative into dy, diagnostics into w."""
+    rhs(t, y, z, stim, model[0], model[1], model[2], model[3], dy, w)
+
+
+@njit(cache=True)
+def call_advance(advance, model, t0, y0, t1, y1, z, z_new, stim):
+    """The CE model's exact between-step update of z over the accepted step (t0, y0) -> (t1, y1)."""
+    return advance(t0, y0, t1, y1, z, z_new, stim, model[0], model[1], model[2], model[3])
 
 
 @njit(cache=True)
@@ -89,7 +119,7 @@ def all_finite(v):
 def guard_margin(w, lo, hi):
     """Smallest distance of any lcerel inside (lo, hi); negative when a guard is crossed."""
     g = np.inf
-    for m in range(6):
+    for m in range(NM):
         lc = w[W_LCEREL + m]
         g = min(g, lc - lo, hi - lc)
     return g
@@ -101,14 +131,6 @@ def record_row(rec, k, t, y, w):
     rec[k, 0] = t
     rec[k, 1:1 + N_SHARED] = y[:N_SHARED]
     rec[k, 1 + N_SHARED:] = w
-
-
-@njit(cache=True)
-def take_snapshot(snap, k, t, y, snap_idx):
-    """Store t and the selected states y[snap_idx] in row k of the snapshot buffer."""
-    snap[k, 0] = t
-    for j in range(snap_idx.size):
-        snap[k, 1 + j] = y[snap_idx[j]]
 
 
 @njit(cache=True)
@@ -127,8 +149,98 @@ def grid_time(n, inv_dt, dt):
     return n / inv_dt if inv_dt > 0.0 else n * dt
 
 
+# -- the shared driver: start, record, snapshot, commit, finish ---------------------------------------------------
+
+@njit(cache=True)
+def run_start(rhs, model, y, z, stim, opts, iopts, rec, snap, k1, w0, cnt, clk):
+    """First derivative and diagnostics at t = 0, row 0 (and the held rows of a start at rest), snapshot 0."""
+    call_rhs(rhs, model, 0.0, y, z, stim, k1, w0)
+    cnt[C_RHS] = 1
+    rec_dt, max_rec, t_off = opts[O_RECORD_DT], iopts[IO_MAX_REC], opts[O_T_OFF]
+    if rec_dt > 0.0 and max_rec > 0:
+        record_row(rec, 0, 0.0, y, w0)
+        cnt[C_REC] = 1
+        # a start at rest held until t_off: its rows (absolute time k rec_dt < t_off) are the start itself
+        while cnt[C_REC] < max_rec and cnt[C_REC] * rec_dt < t_off - 1e-9 * rec_dt:
+            record_row(rec, cnt[C_REC], cnt[C_REC] * rec_dt, y, w0)
+            cnt[C_REC] += 1
+    if iopts[IO_SNAP_EVERY] > 0 and iopts[IO_MAX_SNAP] > 0:
+        take_snapshot(snap, 0, 0.0, y, iopts)
+        cnt[C_SNAP] = 1
+    clk[K_T_MOTION] = -1.0
+    clk[K_Y_LAST] = w0[W_COMY]
+    if iopts[IO_TAKEOFF] == 1 and w0[W_FY] <= 0.0:
+        cnt[C_EVENT] = EV_TAKEOFF
+
+
+@njit(cache=True)
+def take_snapshot(snap, k, t, y, iopts):
+    """Store t and the selected states (the indices after the fixed integer options) in row k of the snapshots."""
+    snap[k, 0] = t
+    for j in range(iopts.size - N_IOPTS):
+        snap[k, 1 + j] = y[iopts[N_IOPTS + j]]
+
+
+@njit(cache=True)
+def run_snapshot(snap, t, y, iopts, n_steps, cnt):
+    """A snapshot row every snap_every accepted steps (while there is room)."""
+    every = iopts[IO_SNAP_EVERY]
+    if every > 0 and cnt[C_SNAP] < iopts[IO_MAX_SNAP] and n_steps % every == 0:
+        take_snapshot(snap, cnt[C_SNAP], t, y, iopts)
+        cnt[C_SNAP] += 1
+
+
+@njit(cache=True)
+def run_commit(advance, model, t0, y0, t1, y1, z, z_new, stim, w0, w1, opts, cnt, clk):
+    """Commit an accepted step: the CE's exact update of z (into z_new), motion onset and COM height.
+
+    Returns False (and sets the status) when the CE update failed; the caller then swaps z and z_new only on True.
+    """
+    st = call_advance(advance, model, t0, y0, t1, y1, z, z_new, stim)
+    if st != ST_OK:
+        cnt[C_STATUS] = st
+        clk[K_T_STOP] = t0
+        return False
+    clk[K_T_MOTION] = track_motion(t0, w0[W_COMVY], t1, w1[W_COMVY], opts[O_MOTION], clk[K_T_MOTION])
+    clk[K_Y_LAST] = w1[W_COMY]
+    return True
+
+
+@njit(cache=True)
+def run_stop(status, t_stop, cnt, clk):
+    """End the integration with a status at t_stop."""
+    cnt[C_STATUS] = status
+    clk[K_T_STOP] = t_stop
+
+
+@njit(cache=True)
+def run_finish(y, z, y_out, z_out, w0, opts, iopts, rec, cnt, clk, info):
+    """The last trajectory row, the final state into y_out/z_out and the info vector; returns the status."""
+    t_off = opts[O_T_OFF]
+    n_rec = cnt[C_REC]
+    t_stop = clk[K_T_STOP]
+    if opts[O_RECORD_DT] > 0.0 and 0 < n_rec < iopts[IO_MAX_REC] and t_stop + t_off > rec[n_rec - 1, 0]:
+        record_row(rec, n_rec, t_stop + t_off, y, w0)
+        n_rec += 1
+    y_out[:] = y
+    z_out[:] = z
+    t_motion = clk[K_T_MOTION]
+    info[I_STATUS] = cnt[C_STATUS]
+    info[I_T_STOP] = t_stop + t_off
+    info[I_N_STEPS] = cnt[C_ACC]
+    info[I_N_REJECTED] = cnt[C_REJ]
+    info[I_N_RHS] = cnt[C_RHS]
+    info[I_T_MOTION] = t_motion + t_off if t_motion >= 0.0 else t_motion
+    info[I_Y_LAST] = clk[K_Y_LAST]
+    info[I_N_REC] = n_rec
+    info[I_COMY] = w0[W_COMY]
+    info[I_COMVY] = w0[W_COMVY]
+    info[I_N_SNAP] = cnt[C_SNAP]
+    return cnt[C_STATUS]
+
+
 @njit(INTEGRATOR_SIG, cache=True)
-def heun(rhs, advance, y0, z0, t_switch, stim0, sp, mp, cp, ip, opts, iopts, y_out, z_out, rec, info, snap_idx, snap):
+def heun(rhs, advance, model, y_io, z_io, t_switch, stim0, opts, iopts, rec, snap, info):
     """Integrate with Heun's method (see module docstring); returns the status code."""
     dt, t_max = opts[O_DT], opts[O_T_MAX]
     nd = 1.0 / dt
@@ -137,48 +249,31 @@ def heun(rhs, advance, y0, z0, t_switch, stim0, sp, mp, cp, ip, opts, iopts, y_o
     takeoff = iopts[IO_TAKEOFF] == 1
     lo, hi = opts[O_LCEREL_MIN], opts[O_LCEREL_MAX]
     rec_dt, max_rec = opts[O_RECORD_DT], iopts[IO_MAX_REC]
-    ny = y0.size
-    y = y0.copy()
-    z = z0.copy()
-    z_new = z0.copy()
+    ny = y_io.size
+    y = y_io.copy()
+    z = z_io.copy()
+    z_new = z_io.copy()
     k1 = np.zeros(ny)
     k2 = np.zeros(ny)
     y1 = np.empty(ny)
     w0 = np.zeros(NW)      # rhs may leave CE-specific slots unwritten
     w1 = np.zeros(NW)
-    stim = np.empty(6)
+    stim = np.empty(t_switch.size)
+    cnt = np.zeros(7, dtype=np.int64)
+    clk = np.zeros(3)
     t = 0.0
     n = 0
-    n_rhs = 0
-    n_rec = 0
     if breakpoint_mode:
         stims_from_step_start(0.0, t_switch, stim0, stim)
     else:
         stims_stage(0.0, t_switch, stim0, stim)
-    rhs(t, y, z, stim, sp, mp, cp, ip, k1, w0)
-    n_rhs += 1
-    if rec_dt > 0.0 and max_rec > 0:
-        record_row(rec, 0, 0.0, y, w0)
-        n_rec = 1
-    snap_every, max_snap = iopts[IO_SNAP_EVERY], iopts[IO_MAX_SNAP]
-    n_snap = 0
-    if snap_every > 0 and max_snap > 0:
-        take_snapshot(snap, 0, 0.0, y, snap_idx)
-        n_snap = 1
+    run_start(rhs, model, y, z, stim, opts, iopts, rec, snap, k1, w0, cnt, clk)
     n_taken = 0
-    t_motion = -1.0
-    status = ST_OK
-    event = EV_NONE
-    t_stop = 0.0
-    frac = 0.0
-    if takeoff and w0[W_FY] <= 0.0:
-        event = EV_TAKEOFF
-    y_last = w0[W_COMY]
-    while event == EV_NONE:
+    while cnt[C_EVENT] == EV_NONE:
         t_next = grid_time(n + 1, inv_dt, dt)
         on_grid = True
         if breakpoint_mode:
-            for m in range(6):
+            for m in range(t_switch.size):
                 if t < t_switch[m] < t_next:
                     t_next = t_switch[m]
                     on_grid = False
@@ -190,7 +285,7 @@ def heun(rhs, advance, y0, z0, t_switch, stim0, sp, mp, cp, ip, opts, iopts, y_o
             stims_stage(t_next, t_switch, stim0, stim)
         for i in range(ny):
             y1[i] = y[i] + h * k1[i]
-        rhs(t_next, y1, z, stim, sp, mp, cp, ip, k2, w1)
+        call_rhs(rhs, model, t_next, y1, z, stim, k2, w1)
         bad = 0.0
         for i in range(ny):
             y1[i] = y[i] + 0.5 * h * (k1[i] + k2[i])
@@ -198,37 +293,30 @@ def heun(rhs, advance, y0, z0, t_switch, stim0, sp, mp, cp, ip, opts, iopts, y_o
         # derivative at the new point, with the STIM of the next step's first stage
         if breakpoint_mode:
             stims_from_step_start(t_next, t_switch, stim0, stim)
-        rhs(t_next, y1, z, stim, sp, mp, cp, ip, k2, w1)
-        n_rhs += 2
+        call_rhs(rhs, model, t_next, y1, z, stim, k2, w1)
+        cnt[C_RHS] += 2
         if not (bad == 0.0 and all_finite(w1)):
-            status = ST_NON_FINITE
-            t_stop = t
+            run_stop(ST_NON_FINITE, t, cnt, clk)
             break
         t_end = t_next
         if takeoff and w1[W_FY] <= 0.0:
-            event = EV_TAKEOFF
+            cnt[C_EVENT] = EV_TAKEOFF
             frac = w0[W_FY] / (w0[W_FY] - w1[W_FY])
             for i in range(ny):
                 y1[i] = y[i] + frac * (y1[i] - y[i])
             t_end = t + frac * h
-            rhs(t_end, y1, z, stim, sp, mp, cp, ip, k2, w1)
-        st = advance(t, y, t_end, y1, z, z_new, stim, sp, mp, cp, ip)
-        if st != ST_OK:
-            status = st
-            t_stop = t
+            call_rhs(rhs, model, t_end, y1, z, stim, k2, w1)
+        if not run_commit(advance, model, t, y, t_end, y1, z, z_new, stim, w0, w1, opts, cnt, clk):
             break
         z, z_new = z_new, z
-        t_motion = track_motion(t, w0[W_COMVY], t_end, w1[W_COMVY], opts[O_MOTION], t_motion)
-        y_last = w1[W_COMY]
-        if event == EV_TAKEOFF:
-            t_stop = t_end
+        if cnt[C_EVENT] == EV_TAKEOFF:
+            run_stop(ST_OK, t_end, cnt, clk)
             y[:] = y1
             w0[:] = w1
             break
         if guard_margin(w1, lo, hi) < 0.0:
-            status = ST_LCEREL_OUT
-            event = EV_GUARD
-            t_stop = t_next
+            run_stop(ST_LCEREL_OUT, t_next, cnt, clk)
+            cnt[C_EVENT] = EV_GUARD
             y[:] = y1
             w0[:] = w1
             break
@@ -239,34 +327,15 @@ def heun(rhs, advance, y0, z0, t_switch, stim0, sp, mp, cp, ip, opts, iopts, y_o
         y, y1 = y1, y          # swap buffers instead of copying (the CE states can be 10^5 long)
         w0[:] = w1
         k1, k2 = k2, k1
-        if snap_every > 0 and n_snap < max_snap and n_taken % snap_every == 0:
-            take_snapshot(snap, n_snap, t, y, snap_idx)
-            n_snap += 1
-        if rec_dt > 0.0 and n_rec < max_rec and t >= n_rec * rec_dt - 1e-12 * rec_dt:
-            record_row(rec, n_rec, t, y, w0)
-            n_rec += 1
+        run_snapshot(snap, t, y, iopts, n_taken, cnt)
+        if rec_dt > 0.0 and cnt[C_REC] < max_rec and t >= cnt[C_REC] * rec_dt - 1e-12 * rec_dt:
+            record_row(rec, cnt[C_REC], t, y, w0)
+            cnt[C_REC] += 1
         if t >= t_max - 1e-12:
-            status = ST_T_MAX
-            t_stop = t
+            run_stop(ST_T_MAX, t, cnt, clk)
             break
-    if rec_dt > 0.0 and 0 < n_rec < max_rec and t_stop > rec[n_rec - 1, 0]:
-        record_row(rec, n_rec, t_stop, y, w0)
-        n_rec += 1
-    y_out[:] = y
-    z_out[:] = z
-    info[I_STATUS] = status
-    info[I_T_STOP] = t_stop
-    info[I_N_STEPS] = n
-    info[I_N_REJECTED] = 0
-    info[I_N_RHS] = n_rhs
-    info[I_T_MOTION] = t_motion
-    info[I_Y_LAST] = y_last
-    info[I_N_REC] = n_rec
-    info[I_TAKEOFF] = 1.0 if event == EV_TAKEOFF else 0.0
-    info[I_COMY] = w0[W_COMY]
-    info[I_COMVY] = w0[W_COMVY]
-    info[I_N_SNAP] = n_snap
-    return status
+    cnt[C_ACC] = n
+    return run_finish(y, z, y_io, z_io, w0, opts, iopts, rec, cnt, clk, info)
 
 
 # Dormand-Prince 5(4) tableau
@@ -304,14 +373,14 @@ def dense_eval(cont, theta, out):
 
 
 @njit(cache=True)
-def event_value(kind, rhs, t, y, z, stim, sp, mp, cp, ip, dy, w, lo, hi):
+def event_value(kind, rhs, model, t, y, z, stim, dy, w, opts):
     """Event function at (t, y): F_y for take-off, the lcerel guard margin for guards."""
-    rhs(t, y, z, stim, sp, mp, cp, ip, dy, w)
-    return w[W_FY] if kind == EV_TAKEOFF else guard_margin(w, lo, hi)
+    call_rhs(rhs, model, t, y, z, stim, dy, w)
+    return w[W_FY] if kind == EV_TAKEOFF else guard_margin(w, opts[O_LCEREL_MIN], opts[O_LCEREL_MAX])
 
 
 @njit(cache=True)
-def locate_event(kind, rhs, t0, h, g0, g1, cont, z, stim, sp, mp, cp, ip, ytmp, dy, w, lo, hi):
+def locate_event(kind, rhs, model, t0, h, g0, g1, cont, z, stim, ytmp, dy, w, opts):
     """Illinois root of the event function on the dense output in (t0, t0 + h]; returns theta (|dt| < 1e-10 s)."""
     a, b = 0.0, 1.0
     ga, gb = g0, g1
@@ -322,7 +391,7 @@ def locate_event(kind, rhs, t0, h, g0, g1, cont, z, stim, sp, mp, cp, ip, ytmp, 
         if not (a < theta < b):
             theta = 0.5 * (a + b)
         dense_eval(cont, theta, ytmp)
-        gt = event_value(kind, rhs, t0 + theta * h, ytmp, z, stim, sp, mp, cp, ip, dy, w, lo, hi)
+        gt = event_value(kind, rhs, model, t0 + theta * h, ytmp, z, stim, dy, w, opts)
         if gt > 0.0:
             a, ga = theta, gt
             if side == 1:
@@ -338,178 +407,155 @@ def locate_event(kind, rhs, t0, h, g0, g1, cont, z, stim, sp, mp, cp, ip, ytmp, 
     return b
 
 
+@njit(cache=True)
+def dopri5_stages(rhs, model, t, h, t1, y, z, stim, k, ys, y1, wt, w1):
+    """One Dormand-Prince 5(4) trial step from (t, y), k[0] = y'(t): stages k[1..6] (k is 7 x ny), y1 and w1 at t1."""
+    ny = y.size
+    k1, k2, k3, k4, k5, k6, k7 = k[0], k[1], k[2], k[3], k[4], k[5], k[6]
+    for i in range(ny):
+        ys[i] = y[i] + h * A21 * k1[i]
+    call_rhs(rhs, model, t + C2 * h, ys, z, stim, k2, wt)
+    for i in range(ny):
+        ys[i] = y[i] + h * (A31 * k1[i] + A32 * k2[i])
+    call_rhs(rhs, model, t + C3 * h, ys, z, stim, k3, wt)
+    for i in range(ny):
+        ys[i] = y[i] + h * (A41 * k1[i] + A42 * k2[i] + A43 * k3[i])
+    call_rhs(rhs, model, t + C4 * h, ys, z, stim, k4, wt)
+    for i in range(ny):
+        ys[i] = y[i] + h * (A51 * k1[i] + A52 * k2[i] + A53 * k3[i] + A54 * k4[i])
+    call_rhs(rhs, model, t + C5 * h, ys, z, stim, k5, wt)
+    for i in range(ny):
+        ys[i] = y[i] + h * (A61 * k1[i] + A62 * k2[i] + A63 * k3[i] + A64 * k4[i] + A65 * k5[i])
+    call_rhs(rhs, model, t1, ys, z, stim, k6, wt)
+    for i in range(ny):
+        y1[i] = y[i] + h * (B1 * k1[i] + B3 * k3[i] + B4 * k4[i] + B5 * k5[i] + B6 * k6[i])
+    call_rhs(rhs, model, t1, y1, z, stim, k7, w1)
+
+
+@njit(cache=True)
+def dopri5_error(h, y, y1, k, rtol, atol):
+    """RMS norm of the embedded 4th-order error estimate, scale atol + rtol max(|y0|, |y1|)."""
+    err = 0.0
+    ny = y.size
+    for i in range(ny):
+        e = h * (E1 * k[0, i] + E3 * k[2, i] + E4 * k[3, i] + E5 * k[4, i] + E6 * k[5, i] + E7 * k[6, i])
+        sc = atol + rtol * max(abs(y[i]), abs(y1[i]))
+        err += (e / sc) ** 2
+    return math.sqrt(err / ny)
+
+
 @njit(INTEGRATOR_SIG, cache=True)
-def dopri5(rhs, advance, y0, z0, t_switch, stim0, sp, mp, cp, ip, opts, iopts, y_out, z_out, rec, info, snap_idx, snap):
+def dopri5(rhs, advance, model, y_io, z_io, t_switch, stim0, opts, iopts, rec, snap, info):
     """Integrate with adaptive Dormand-Prince 5(4) (see module docstring); returns the status code."""
     t_max, rtol, atol = opts[O_T_MAX], opts[O_RTOL], opts[O_ATOL]
-    lo, hi = opts[O_LCEREL_MIN], opts[O_LCEREL_MAX]
     rec_dt, max_rec = opts[O_RECORD_DT], iopts[IO_MAX_REC]
     takeoff = iopts[IO_TAKEOFF] == 1
     max_steps = iopts[IO_MAX_STEPS]
-    ny = y0.size
-    y = y0.copy()
-    z = z0.copy()
-    z_new = z0.copy()
-    k1, k2, k3, k4 = np.zeros(ny), np.zeros(ny), np.zeros(ny), np.zeros(ny)
-    k5, k6, k7 = np.zeros(ny), np.zeros(ny), np.zeros(ny)
+    t_off = opts[O_T_OFF]
+    ny = y_io.size
+    y = y_io.copy()
+    z = z_io.copy()
+    z_new = z_io.copy()
+    k = np.zeros((7, ny))
     ys, y1, ytmp = np.empty(ny), np.empty(ny), np.empty(ny)
     cont = np.empty((5, ny))
     w0, w1, wt = np.zeros(NW), np.zeros(NW), np.zeros(NW)
-    stim = np.empty(6)
+    stim = np.empty(t_switch.size)
+    cnt = np.zeros(7, dtype=np.int64)
+    clk = np.zeros(3)
     t = 0.0
     stims_from_step_start(t, t_switch, stim0, stim)
-    rhs(t, y, z, stim, sp, mp, cp, ip, k1, w0)
-    n_rhs = 1
-    n_rec = 0
-    t_off = opts[O_T_OFF]
-    if rec_dt > 0.0 and max_rec > 0:
-        record_row(rec, 0, 0.0, y, w0)
-        n_rec = 1
-        # a start at rest held until t_off: its rows (absolute time k rec_dt < t_off) are the start itself
-        while n_rec < max_rec and n_rec * rec_dt < t_off - 1e-9 * rec_dt:
-            record_row(rec, n_rec, n_rec * rec_dt, y, w0)
-            n_rec += 1
-    snap_every, max_snap = iopts[IO_SNAP_EVERY], iopts[IO_MAX_SNAP]
-    n_snap = 0
-    if snap_every > 0 and max_snap > 0:
-        take_snapshot(snap, 0, 0.0, y, snap_idx)
-        n_snap = 1
+    run_start(rhs, model, y, z, stim, opts, iopts, rec, snap, k[0], w0, cnt, clk)
     h = opts[O_H0]
-    n_acc = 0
-    n_rej = 0
-    status = ST_OK
-    event = EV_NONE
-    t_stop = 0.0
-    t_motion = -1.0
-    y_last = w0[W_COMY]
-    if takeoff and w0[W_FY] <= 0.0:
-        event = EV_TAKEOFF
-    while event == EV_NONE:
-        if n_acc + n_rej >= max_steps or h < opts[O_H_MIN]:
-            status = ST_STEP_CAP
-            t_stop = t
+    err = 0.0
+    while cnt[C_EVENT] == EV_NONE:
+        if cnt[C_ACC] + cnt[C_REJ] >= max_steps or h < opts[O_H_MIN]:
+            run_stop(ST_STEP_CAP, t, cnt, clk)
             break
         h = min(h, opts[O_H_MAX])
         # never step across a switch time or t_max
         t_lim = t_max
-        for m in range(6):
+        for m in range(t_switch.size):
             if t < t_switch[m] < t_lim:
                 t_lim = t_switch[m]
         at_limit = t + h >= t_lim - 1e-14
         if at_limit:
             h = t_lim - t
         t1 = t_lim if at_limit else t + h
-        for i in range(ny):
-            ys[i] = y[i] + h * A21 * k1[i]
-        rhs(t + C2 * h, ys, z, stim, sp, mp, cp, ip, k2, wt)
-        for i in range(ny):
-            ys[i] = y[i] + h * (A31 * k1[i] + A32 * k2[i])
-        rhs(t + C3 * h, ys, z, stim, sp, mp, cp, ip, k3, wt)
-        for i in range(ny):
-            ys[i] = y[i] + h * (A41 * k1[i] + A42 * k2[i] + A43 * k3[i])
-        rhs(t + C4 * h, ys, z, stim, sp, mp, cp, ip, k4, wt)
-        for i in range(ny):
-            ys[i] = y[i] + h * (A51 * k1[i] + A52 * k2[i] + A53 * k3[i] + A54 * k4[i])
-        rhs(t + C5 * h, ys, z, stim, sp, mp, cp, ip, k5, wt)
-        for i in range(ny):
-            ys[i] = y[i] + h * (A61 * k1[i] + A62 * k2[i] + A63 * k3[i] + A64 * k4[i] + A65 * k5[i])
-        rhs(t1, ys, z, stim, sp, mp, cp, ip, k6, wt)
-        for i in range(ny):
-            y1[i] = y[i] + h * (B1 * k1[i] + B3 * k3[i] + B4 * k4[i] + B5 * k5[i] + B6 * k6[i])
-        rhs(t1, y1, z, stim, sp, mp, cp, ip, k7, w1)
-        n_rhs += 6
-        err = 0.0
-        for i in range(ny):
-            e = h * (E1 * k1[i] + E3 * k3[i] + E4 * k4[i] + E5 * k5[i] + E6 * k6[i] + E7 * k7[i])
-            sc = atol + rtol * max(abs(y[i]), abs(y1[i]))
-            err += (e / sc) ** 2
-        err = math.sqrt(err / ny)
+        dopri5_stages(rhs, model, t, h, t1, y, z, stim, k, ys, y1, wt, w1)
+        cnt[C_RHS] += 6
+        err = dopri5_error(h, y, y1, k, rtol, atol)
         if not (math.isfinite(err) and all_finite(w1)):
-            n_rej += 1
+            cnt[C_REJ] += 1
             h *= 0.25
             continue
         if err > 1.0:
-            n_rej += 1
+            cnt[C_REJ] += 1
             h *= max(0.2, 0.9 * err ** -0.2)
             continue
-        n_acc += 1
-        dense_coefficients(y, y1, h, k1, k3, k4, k5, k6, k7, cont)
+        cnt[C_ACC] += 1
+        dense_coefficients(y, y1, h, k[0], k[2], k[3], k[4], k[5], k[6], cont)
         # events: take-off (F_y falls to 0) and the lcerel guards, the earliest in the step
         theta_ev = 2.0
+        event = EV_NONE
         if takeoff and w1[W_FY] <= 0.0:
-            theta_ev = locate_event(EV_TAKEOFF, rhs, t, h, w0[W_FY], w1[W_FY], cont, z, stim, sp, mp, cp, ip,
-                                    ytmp, k2, wt, lo, hi)
+            theta_ev = locate_event(EV_TAKEOFF, rhs, model, t, h, w0[W_FY], w1[W_FY], cont, z, stim, ytmp, k[1], wt, opts)
             event = EV_TAKEOFF
-        gm1 = guard_margin(w1, lo, hi)
+        gm1 = guard_margin(w1, opts[O_LCEREL_MIN], opts[O_LCEREL_MAX])
         if gm1 < 0.0:
-            th = locate_event(EV_GUARD, rhs, t, h, guard_margin(w0, lo, hi), gm1, cont, z, stim, sp, mp, cp, ip,
-                              ytmp, k2, wt, lo, hi)
+            th = locate_event(EV_GUARD, rhs, model, t, h, guard_margin(w0, opts[O_LCEREL_MIN], opts[O_LCEREL_MAX]), gm1,
+                              cont, z, stim, ytmp, k[1], wt, opts)
             if th < theta_ev:
                 theta_ev = th
                 event = EV_GUARD
         t_end = t1 if event == EV_NONE else t + theta_ev * h
         # trajectory rows on the uniform grid inside this step
-        while rec_dt > 0.0 and n_rec < max_rec and n_rec * rec_dt - t_off <= t_end:
-            tr = n_rec * rec_dt - t_off
+        while rec_dt > 0.0 and cnt[C_REC] < max_rec and cnt[C_REC] * rec_dt - t_off <= t_end:
+            tr = cnt[C_REC] * rec_dt - t_off
             dense_eval(cont, (tr - t) / h, ytmp)
-            rhs(tr, ytmp, z, stim, sp, mp, cp, ip, k2, wt)
-            record_row(rec, n_rec, tr + t_off, ytmp, wt)
-            n_rec += 1
+            call_rhs(rhs, model, tr, ytmp, z, stim, k[1], wt)
+            record_row(rec, cnt[C_REC], tr + t_off, ytmp, wt)
+            cnt[C_REC] += 1
         if event != EV_NONE:
             dense_eval(cont, theta_ev, y1)
-            rhs(t_end, y1, z, stim, sp, mp, cp, ip, k2, w1)
-        st = advance(t, y, t_end, y1, z, z_new, stim, sp, mp, cp, ip)
-        if st != ST_OK:
-            status = st
-            t_stop = t
+            call_rhs(rhs, model, t_end, y1, z, stim, k[1], w1)
+        if not run_commit(advance, model, t, y, t_end, y1, z, z_new, stim, w0, w1, opts, cnt, clk):
             break
         z, z_new = z_new, z
-        t_motion = track_motion(t, w0[W_COMVY], t_end, w1[W_COMVY], opts[O_MOTION], t_motion)
-        y_last = w1[W_COMY]
         if event != EV_NONE:
             y[:] = y1
             w0[:] = w1
-            t_stop = t_end
-            if event == EV_GUARD:
-                status = ST_LCEREL_OUT
+            run_stop(ST_LCEREL_OUT if event == EV_GUARD else ST_OK, t_end, cnt, clk)
+            cnt[C_EVENT] = event
             break
         t = t1
         y[:] = y1
         w0[:] = w1
-        if snap_every > 0 and n_snap < max_snap and n_acc % snap_every == 0:
-            take_snapshot(snap, n_snap, t, y, snap_idx)
-            n_snap += 1
+        run_snapshot(snap, t, y, iopts, cnt[C_ACC], cnt)
         if at_limit:
             # a switch time (or t_max): new STIM, derivative recomputed (no FSAL across a switch)
             if t >= t_max - 1e-14:
-                status = ST_T_MAX
-                t_stop = t
+                run_stop(ST_T_MAX, t, cnt, clk)
                 break
             stims_from_step_start(t, t_switch, stim0, stim)
-            rhs(t, y, z, stim, sp, mp, cp, ip, k1, w0)
-            n_rhs += 1
+            call_rhs(rhs, model, t, y, z, stim, k[0], w0)
+            cnt[C_RHS] += 1
             # the step controller restarts as at t = 0: the steps after a switch depend only on the state
             # there, not on the steps before it (a common shift of all switch times is then invisible)
             h = opts[O_H0]
             continue
-        else:
-            k1[:] = k7
+        k[0, :] = k[6]
         h *= min(5.0, max(0.2, 0.9 * err ** -0.2)) if err > 0.0 else 5.0
-    if rec_dt > 0.0 and n_rec < max_rec and n_rec > 0 and t_stop + t_off > rec[n_rec - 1, 0]:
-        record_row(rec, n_rec, t_stop + t_off, y, w0)
-        n_rec += 1
-    y_out[:] = y
-    z_out[:] = z
-    info[I_STATUS] = status
-    info[I_T_STOP] = t_stop + t_off
-    info[I_N_STEPS] = n_acc
-    info[I_N_REJECTED] = n_rej
-    info[I_N_RHS] = n_rhs
-    info[I_T_MOTION] = t_motion + t_off if t_motion >= 0.0 else t_motion
-    info[I_Y_LAST] = y_last
-    info[I_N_REC] = n_rec
-    info[I_TAKEOFF] = 1.0 if event == EV_TAKEOFF else 0.0
-    info[I_COMY] = w0[W_COMY]
-    info[I_COMVY] = w0[W_COMVY]
-    info[I_N_SNAP] = n_snap
-    return status
+    return run_finish(y, z, y_io, z_io, w0, opts, iopts, rec, cnt, clk, info)
+
+
+class Method(NamedTuple):
+    """An integration method of the registry: its kernel and how it sets the Simulator's options."""
+
+    kernel: object                   # the compiled kernel (INTEGRATOR_SIG)
+    fixed_step: bool                 # True: steps on the dt grid (record_dt is rounded to it)
+    always_breakpoint: bool          # True: the STIM of a step is that of its start (switch_mode ignored)
+
+
+# the integration methods by `integrator.method` (docs/model.md §8)
+METHODS = {"heun": Method(heun, True, False), "adaptive": Method(dopri5, False, True)}

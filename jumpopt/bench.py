@@ -1,0 +1,199 @@
+"""`jumpopt bench`: the speed of every CE model on one jump, the GA throughput, and the compile time.
+
+Only the public API is used (Simulator, SimResult.n_steps / n_rhs, the runner's Evaluator and pools), so the
+same module times any version of jumpopt. Per model: pattern P1 (docs/model.md §9), the median over --repeats
+runs after a warm-up (the reference solver: one run). GA throughput: configs/hill.toml (a start at rest), a fixed
+mix of 200 near-optimal patterns (P2 with 5 ms Gaussian jitter) and 200 random ones on [0, 0.5]^6 (seed 0),
+simulations per second through the process pool on 1 and 2 workers; mix_cost_ratio = mean in-process time of
+a simulation of the mix / time of the good jump P2. Compile time: a fresh process with an empty Numba cache.
+"""
+from __future__ import annotations
+
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+P1 = (0.0556, 0.05, 0.0, 0.0285, 0.0, 0.0184)
+P2 = (0.0577, 0.0547, 0.0150, 0.0271, 0.0066, 0.0)
+# name -> (config, overrides)
+MODELS = {
+    "hill-adaptive": ("hill.toml", {}),
+    "hill-heun": ("hill.toml", {"integrator.method": "heun"}),
+    "huxley": ("huxley.toml", {}),
+    "huxley-fast": ("huxley-fast.toml", {}),
+    "huxley-dm": ("huxley-dm.toml", {}),
+}
+COMPILE = """
+import json, sys, time
+t0 = time.perf_counter()
+from jumpopt.config import load_config, with_overrides
+from jumpopt.simulate import Simulator
+out = {{"import_s": time.perf_counter() - t0}}
+for name, (cfg, over) in json.loads(sys.argv[1]).items():
+    t1 = time.perf_counter()
+    c = with_overrides(load_config(r"{root}/configs/" + cfg), dict(over, **{{"integrator.t_after_last_switch": 0.01}}))
+    Simulator(c).run(record=False)
+    out[name] = time.perf_counter() - t1
+out["total_s"] = time.perf_counter() - t0
+print(json.dumps(out))
+"""
+
+
+def configs_dir() -> Path:
+    """The configs/ directory of the checkout that holds this module."""
+    return ROOT / "configs"
+
+
+def _config(name: str):
+    """The config of a benchmark model (with its overrides)."""
+    from .config import load_config, with_overrides
+    cfg_name, over = MODELS[name]
+    cfg = load_config(configs_dir() / cfg_name)
+    return with_overrides(cfg, over) if over else cfg
+
+
+def time_model(name: str, repeats: int) -> dict:
+    """ms per jump (median), steps, rhs calls, us per rhs and x real time of one model on P1."""
+    from .simulate import Simulator
+    sim = Simulator(_config(name))
+    res = sim.run(P1, record=False)
+    reps = 1 if name == "huxley" else (max(3, repeats // 3) if name == "hill-heun" else repeats)
+    times = []
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        res = sim.run(P1, record=False)
+        times.append(time.perf_counter() - t0)
+    sec = float(np.median(times))
+    return {"ms_per_jump": 1e3 * sec, "steps": int(res.n_steps), "rhs": int(res.n_rhs),
+            "us_per_rhs": 1e6 * sec / max(int(res.n_rhs), 1), "x_real_time": float(res.pushoff_from_switch) / sec,
+            "status": str(res.status), "height": float(res.height), "takeoff_time": float(res.takeoff_time),
+            "repeats": reps}
+
+
+def ga_mix(n: int = 200, seed: int = 0) -> list[tuple]:
+    """n near-optimal and n random switch-time patterns (s), shuffled (as in a GA generation)."""
+    rng = np.random.default_rng(seed)
+    near = np.clip(np.asarray(P2) + rng.normal(0, 0.005, (n, 6)), 0.0, 0.5)
+    rand = rng.uniform(0.0, 0.5, (n, 6))
+    both = np.concatenate([near, rand])
+    return [tuple(map(float, row)) for row in both[rng.permutation(len(both))]]
+
+
+def ga_throughput(n: int, repeats: int, workers=(1, 2)) -> dict:
+    """Simulations per second of the mix on 1 and 2 pool workers, and the mix's mean cost over a good jump."""
+    from .config import load_config
+    from .runner import Evaluator, ProcessPool
+    from .simulate import Simulator
+    config = load_config(configs_dir() / "hill.toml")
+    items = ga_mix(n)
+    sim = Simulator(config)
+    sim.run(P2, record=False)
+    good = float(np.median([_timed(sim, P2) for _ in range(max(repeats, 5))]))
+    costs = np.array([[_timed(sim, T) for T in items] for _ in range(max(1, repeats // 3))]).min(axis=0)
+    statuses: dict = {}
+    for T in items:
+        s = str(sim.run(T, record=False).status)
+        statuses[s] = statuses.get(s, 0) + 1
+    out = {"simulations_per_second": {}, "mix_cost_ratio": float(costs.mean() / good),
+           "good_jump_ms": 1e3 * good, "mix_mean_ms": 1e3 * float(costs.mean()), "mix_statuses": statuses,
+           "mix_ms_by_status": _by_status(sim, items, costs)}
+    evaluator = Evaluator(config)
+    for w in workers:
+        with ProcessPool(evaluator, workers=w) as pool:
+            pool.map(items[: 4 * w])
+            walls = []
+            for _ in range(max(1, repeats // 3)):
+                t0 = time.perf_counter()
+                pool.map(items)
+                walls.append(time.perf_counter() - t0)
+        out["simulations_per_second"][str(w)] = len(items) / float(np.median(walls))
+    if "1" in out["simulations_per_second"] and "2" in out["simulations_per_second"]:
+        out["speedup_2_over_1"] = out["simulations_per_second"]["2"] / out["simulations_per_second"]["1"]
+    return out
+
+
+def _timed(sim, T) -> float:
+    """Wall seconds of one run without recording."""
+    t0 = time.perf_counter()
+    sim.run(T, record=False)
+    return time.perf_counter() - t0
+
+
+def _by_status(sim, items, costs) -> dict:
+    """Mean ms per simulation of the mix, by status."""
+    groups: dict = {}
+    for T, c in zip(items, costs):
+        groups.setdefault(str(sim.run(T, record=False).status), []).append(c)
+    return {k: 1e3 * float(np.mean(v)) for k, v in groups.items()}
+
+
+def compile_seconds(models) -> dict:
+    """Cold compile (fresh process, empty Numba cache) of the models' kernels, and warm import + first jump."""
+    spec = json.dumps({m: MODELS[m] for m in models})
+    code = COMPILE.format(root=ROOT)
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        cold = json.loads(subprocess.run([sys.executable, "-c", code, spec], env=env, capture_output=True, text=True,
+                                         check=True).stdout.strip().splitlines()[-1])
+        warm = json.loads(subprocess.run([sys.executable, "-c", code, json.dumps({"hill-adaptive": MODELS["hill-adaptive"]})],
+                                         env=env, capture_output=True, text=True, check=True).stdout.strip().splitlines()[-1])
+    return {"cold_s": cold, "warm_import_and_first_jump_s": warm["total_s"]}
+
+
+def machine() -> dict:
+    """The machine the figures come from (the load average says how shared it was)."""
+    return {"platform": platform.platform(), "machine": platform.machine(), "cores": os.cpu_count(),
+            "python": platform.python_version(), "load_average_1min": os.getloadavg()[0]}
+
+
+def run_bench(models=None, repeats: int = 11, ga: bool = True, compile_time: bool = True, ga_n: int = 200) -> dict:
+    """The whole benchmark as the documented JSON-ready dict (docs/model.md §8)."""
+    models = list(MODELS) if not models else list(models)
+    unknown = [m for m in models if m not in MODELS]
+    if unknown:
+        from .errors import ConfigError
+        raise ConfigError(f"--models: unknown model {unknown[0]!r} (expected some of {', '.join(MODELS)})")
+    report = {"machine": machine(), "models": {}}
+    for m in models:
+        report["models"][m] = time_model(m, repeats)
+    base = report["models"].get("hill-adaptive", {}).get("ms_per_jump")
+    for r in report["models"].values():
+        r["x_hill_adaptive"] = r["ms_per_jump"] / base if base else None
+    if ga:
+        report["ga"] = ga_throughput(ga_n, repeats)
+    if compile_time:
+        report["compile"] = compile_seconds(models)
+    report["machine"]["load_average_1min_after"] = os.getloadavg()[0]
+    return report
+
+
+def format_report(r: dict) -> str:
+    """The report as a text table."""
+    m = r["machine"]
+    lines = [f"machine: {m['machine']} {m['cores']} cores, Python {m['python']}, load average {m['load_average_1min']:.2f} "
+             f"before / {m['load_average_1min_after']:.2f} after; pattern P1, medians",
+             f"{'model':14s} {'ms/jump':>10s} {'steps':>8s} {'rhs':>8s} {'us/rhs':>9s} {'x real time':>12s} {'x Hill ad.':>10s}"]
+    for name, x in r["models"].items():
+        xh = f"{x['x_hill_adaptive']:.2f}" if x["x_hill_adaptive"] else "-"
+        lines.append(f"{name:14s} {x['ms_per_jump']:10.3f} {x['steps']:8d} {x['rhs']:8d} {x['us_per_rhs']:9.3f} "
+                     f"{x['x_real_time']:12.3f} {xh:>10s}")
+    if "ga" in r:
+        g = r["ga"]
+        sps = ", ".join(f"{k} worker(s) {v:.0f}/s" for k, v in g["simulations_per_second"].items())
+        lines.append(f"GA mix (200 near-optimal + 200 random, configs/hill.toml): {sps}; mean cost / good jump "
+                     f"{g['mix_cost_ratio']:.2f} ({g['mix_mean_ms']:.3f} ms / {g['good_jump_ms']:.3f} ms); statuses "
+                     f"{g['mix_statuses']}")
+    if "compile" in r:
+        c = r["compile"]
+        per = ", ".join(f"{k} {v:.1f} s" for k, v in c["cold_s"].items() if k not in ("import_s", "total_s"))
+        lines.append(f"cold compile {c['cold_s']['total_s']:.1f} s ({per}); warm import + first jump "
+                     f"{c['warm_import_and_first_jump_s']:.2f} s")
+    return "\n".join(lines)
