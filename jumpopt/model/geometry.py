@@ -27,9 +27,20 @@ def mtc_kinematics(phi, phid, mp):
     dL_m/dt = sum_j r_jm dphi_rel_j/dt.
     """
     n = mp.shape[0]
-    lmtc = np.zeros(n)
-    vmtc = np.zeros(n)
+    lmtc = np.empty(n)
+    vmtc = np.empty(n)
     r = np.empty((3, n))
+    mtc_kinematics_into(phi, phid, mp, lmtc, vmtc, r)
+    return lmtc, vmtc, r
+
+
+@njit(cache=True)
+def mtc_kinematics_into(phi, phid, mp, lmtc, vmtc, r):
+    """mtc_kinematics written into lmtc, vmtc (n) and r (3 x n) (no allocation)."""
+    n = mp.shape[0]
+    for m in range(n):
+        lmtc[m] = 0.0
+        vmtc[m] = 0.0
     for j in range(3):
         rel = phi[j + 1] - phi[j]
         rel_d = phid[j + 1] - phid[j]
@@ -38,7 +49,6 @@ def mtc_kinematics(phi, phid, mp):
             r[j, m] = a1 + 2.0 * a2 * rel
             lmtc[m] += mp[m, MP_A0 + j] + (a1 + a2 * rel) * rel
             vmtc[m] += r[j, m] * rel_d
-    return lmtc, vmtc, r
 
 
 def mtc_length(phi, mp):

@@ -70,21 +70,34 @@ def inertia_coefficients(a, m):
 def mass_matrix(c, s, K, inertia):
     """M_jk = K_jk cos(phi_j - phi_k) + I_j delta_jk (kg m^2); c, s = cos, sin of phi, docs/model.md §2."""
     mm = np.empty((4, 4))
+    mass_matrix_into(c, s, K, inertia, mm)
+    return mm
+
+
+@njit(cache=True)
+def mass_matrix_into(c, s, K, inertia, mm):
+    """mass_matrix written into mm (4 x 4)."""
     for j in range(4):
         for k in range(4):
             mm[j, k] = K[j, k] * (c[j] * c[k] + s[j] * s[k])
         mm[j, j] += inertia[j]
-    return mm
 
 
 @njit(cache=True)
 def velocity_forces(c, s, phid, K):
     """c_j = sum_k K_jk sin(phi_k - phi_j) phid_k^2 (N m), docs/model.md §2."""
-    out = np.zeros(4)
+    out = np.empty(4)
+    velocity_forces_into(c, s, phid, K, out)
+    return out
+
+
+@njit(cache=True)
+def velocity_forces_into(c, s, phid, K, out):
+    """velocity_forces written into out (4)."""
     for j in range(4):
+        out[j] = 0.0
         for k in range(4):
             out[j] += K[j, k] * (s[k] * c[j] - c[k] * s[j]) * phid[k] ** 2
-    return out
 
 
 @njit(cache=True)
@@ -93,16 +106,38 @@ def segment_accelerations(c, s, phid, joint_moments, K, G, inertia, g):
 
     joint_moments = (M_1 heel contact, M_ankle, M_knee, M_hip) in N m.
     """
-    rhs = velocity_forces(c, s, phid, K)
+    work = np.empty(36)
+    out = np.empty(4)
+    segment_accelerations_into(c, s, phid, joint_moments, K, G, inertia, g, work, out)
+    return out
+
+
+@njit(cache=True)
+def segment_accelerations_into(c, s, phid, joint_moments, K, G, inertia, g, work, out):
+    """segment_accelerations written into out (4), with work (36 floats) as scratch (no allocation)."""
+    b = work[0:4]
+    mm = work[4:20].reshape((4, 4))
+    lo = work[20:36].reshape((4, 4))
+    velocity_forces_into(c, s, phid, K, b)
     for j in range(4):
-        rhs[j] += -g * c[j] * G[j] + joint_moments[j] - (joint_moments[j + 1] if j < 3 else 0.0)
-    return solve_spd4(mass_matrix(c, s, K, inertia), rhs)
+        b[j] += -g * c[j] * G[j] + joint_moments[j] - (joint_moments[j + 1] if j < 3 else 0.0)
+    mass_matrix_into(c, s, K, inertia, mm)
+    solve_spd4_into(mm, b, lo, out)
 
 
 @njit(cache=True)
 def com_kinematics(c, s, phid, phidd, G, mtot):
     """Whole-body COM (x, y, vx, vy, ax, ay) in m, m/s, m/s^2 from the mass-weighted levers G, docs/model.md §2."""
-    out = np.zeros(6)
+    out = np.empty(6)
+    com_kinematics_into(c, s, phid, phidd, G, mtot, out)
+    return out
+
+
+@njit(cache=True)
+def com_kinematics_into(c, s, phid, phidd, G, mtot, out):
+    """com_kinematics written into out (6)."""
+    for i in range(6):
+        out[i] = 0.0
     for k in range(4):
         out[0] += G[k] * c[k]
         out[1] += G[k] * s[k]
@@ -110,7 +145,8 @@ def com_kinematics(c, s, phid, phidd, G, mtot):
         out[3] += G[k] * c[k] * phid[k]
         out[4] += G[k] * (-s[k] * phidd[k] - c[k] * phid[k] ** 2)
         out[5] += G[k] * (c[k] * phidd[k] - s[k] * phid[k] ** 2)
-    return out / mtot
+    for i in range(6):
+        out[i] /= mtot
 
 
 @njit(cache=True)
@@ -189,7 +225,15 @@ def newton_euler(phi, phid, joint_moments, l, d, m, inertia, g):
 @njit(cache=True)
 def solve_spd4(mm, b):
     """Solve the 4x4 symmetric positive definite system mm x = b by Cholesky (no LAPACK call)."""
-    L = np.zeros((4, 4))
+    lo = np.zeros((4, 4))
+    x = np.empty(4)
+    solve_spd4_into(mm, b, lo, x)
+    return x
+
+
+@njit(cache=True)
+def solve_spd4_into(mm, b, L, x):
+    """solve_spd4 into x (4), with L (4 x 4) as scratch for the Cholesky factor."""
     for j in range(4):
         s = mm[j, j]
         for k in range(j):
@@ -200,7 +244,6 @@ def solve_spd4(mm, b):
             for k in range(j):
                 s -= L[i, k] * L[j, k]
             L[i, j] = s / L[j, j]
-    x = np.empty(4)
     for i in range(4):
         s = b[i]
         for k in range(i):
@@ -211,4 +254,3 @@ def solve_spd4(mm, b):
         for k in range(i + 1, 4):
             s -= L[k, i] * x[k]
         x[i] = s / L[i, i]
-    return x

@@ -1,14 +1,19 @@
-"""The parts of every CE kernel's rhs that do not depend on the CE model.
+"""The parts of every CE kernel's rhs that do not depend on the CE model, and the one composition of the jump.
 
 Muscle geometry from the skeleton state, activation, and the skeleton's response to the SEE forces
 (joint moments, heel contact, segment accelerations, COM and toe reaction); docs/model.md §2-§6.
+`compose_jump` is the jump's rhs built from a CE model's per-muscle functions (docs/model.md §10): every
+ce_*.py kernel is that one call, inlined at Numba-IR level (so the CE's functions are direct calls and the
+kernel stays cacheable). The rhs allocates one scratch vector per call and nothing else.
 """
+import math
+
 import numpy as np
 from numba import njit
 
 from ..model import activation as act, params as P
-from ..model.geometry import joint_moments, mtc_kinematics
-from ..model.skeleton import com_kinematics, heel_moment, segment_accelerations
+from ..model.geometry import mtc_kinematics, mtc_kinematics_into
+from ..model.skeleton import heel_moment
 from ..model.tendon import spring_force, spring_stiffness
 from .layout import NM, W_COMVX, W_COMVY, W_COMX, W_COMY, W_FX, W_FY, W_LMTC, W_MOM, W_Q, W_STIM, Y_GAMMA, Y_PHI, Y_PHID
 
@@ -34,16 +39,20 @@ def mtc_springs(lmtc, lce, mp, ip, m):
 @njit(cache=True)
 def active_state(y, lcerel, mp, ip, w):
     """q per muscle from gamma (Lemaire or Hatze, docs/model.md §5; Hatze needs lcerel); stored in w."""
-    q = np.empty(NM)
+    active_state_into(y, lcerel, mp, ip, w)
+    return w[W_Q:W_Q + NM].copy()
+
+
+@njit(cache=True)
+def active_state_into(y, lcerel, mp, ip, w):
+    """q per muscle from gamma into w (no allocation)."""
     for m in range(NM):
         gamma = y[Y_GAMMA + m]
         if ip[P.IP_ACTIVATION] == P.ACT_LEMAIRE:
-            q[m] = act.lemaire_q(gamma, mp[m, P.MP_ACT_K], mp[m, P.MP_ACT_N], mp[m, P.MP_QMIN])
+            w[W_Q + m] = act.lemaire_q(gamma, mp[m, P.MP_ACT_K], mp[m, P.MP_ACT_N], mp[m, P.MP_QMIN])
         else:
             rho = act.hatze_rho(lcerel[m], mp[m, P.MP_GETAL], mp[m, P.MP_RLDAK], mp[m, P.MP_INTS])
-            q[m] = act.hatze_q(gamma, rho, mp[m, P.MP_Q0_HATZE], mp[m, P.MP_EXPHAT])
-        w[W_Q + m] = q[m]
-    return q
+            w[W_Q + m] = act.hatze_q(gamma, rho, mp[m, P.MP_Q0_HATZE], mp[m, P.MP_EXPHAT])
 
 
 @njit(cache=True)
@@ -58,29 +67,101 @@ def activation_rates(y, stim, mp, ip, dy, w):
         w[W_STIM + m] = stim[m]
 
 
+# scratch of one rhs call: lmtc, vmtc, r (3 x NM), fse, lcerel, then the skeleton's (cos, sin, moments, the
+# generalised forces, the mass matrix, its Cholesky factor, phidd)
+WS_LMTC, WS_VMTC, WS_R, WS_FSE, WS_LCEREL, WS_SKEL = 0, NM, 2 * NM, 5 * NM, 6 * NM, 7 * NM
+SK_C, SK_S, SK_MOM, SK_B, SK_MM, SK_L, SK_ACC = 0, 4, 8, 12, 16, 32, 48
+N_WS = WS_SKEL + 52
+
+
 @njit(cache=True)
-def skeleton_rates(y, fse, r, lmtc, sp, ip, dy, w):
-    """dphi/dt, dphid/dt into dy from the SEE forces; moments, COM and toe reaction into w (docs/model.md §2, §3)."""
-    phi = y[Y_PHI:Y_PHI + 4]
-    phid = y[Y_PHID:Y_PHID + 4]
-    c = np.cos(phi)
-    s = np.sin(phi)
-    K = sp[P.SP_K:P.SP_K + 16].reshape((4, 4))
-    G = sp[P.SP_GK:P.SP_GK + 4]
+def skeleton_rates(y, fse, r, lmtc, sp, ip, dy, w, ws):
+    """dphi/dt, dphid/dt into dy from the SEE forces; moments, COM and toe reaction into w (docs/model.md §2, §3).
+
+    One fused pass over flat scratch ws (52 floats; no views, no allocation) of the equations of
+    model.skeleton.segment_accelerations and com_kinematics (the same operations in the same order):
+    M phidd = c + Q_g + Q_M with M_jk = K_jk cos(phi_j - phi_k) + I_j delta_jk, solved by Cholesky.
+    """
     g, mtot = sp[P.SP_G], sp[P.SP_MTOT]
-    mom = np.zeros(4)
-    if ip[P.IP_HEEL] == 1:
-        mom[0] = heel_moment(phi[0], phid[0], sp[P.SP_HEEL_ANGLE], sp[P.SP_HEEL_K], sp[P.SP_HEEL_C])
-    if ip[P.IP_MUSCLE_FORCES] == 1:
-        mom[1:] = joint_moments(r, fse)
-    phidd = segment_accelerations(c, s, phid, mom, K, G, sp[P.SP_I:P.SP_I + 4], g)
-    com = com_kinematics(c, s, phid, phidd, G, mtot)
     for k in range(4):
-        dy[Y_PHI + k] = phid[k]
-        dy[Y_PHID + k] = phidd[k]
-        w[W_MOM + k] = mom[k]
-    w[W_FX] = mtot * com[4]
-    w[W_FY] = mtot * (com[5] + g)
-    w[W_COMX], w[W_COMY], w[W_COMVX], w[W_COMVY] = com[0], com[1], com[2], com[3]
+        ws[SK_C + k] = math.cos(y[Y_PHI + k])
+        ws[SK_S + k] = math.sin(y[Y_PHI + k])
+        ws[SK_MOM + k] = 0.0
+    if ip[P.IP_HEEL] == 1:
+        ws[SK_MOM] = heel_moment(y[Y_PHI], y[Y_PHID], sp[P.SP_HEEL_ANGLE], sp[P.SP_HEEL_K], sp[P.SP_HEEL_C])
+    if ip[P.IP_MUSCLE_FORCES] == 1:
+        for j in range(3):       # M_j = -sum_m r_jm F_SE,m (docs/model.md §3)
+            acc = 0.0
+            for m in range(NM):
+                acc -= r[j, m] * fse[m]
+            ws[SK_MOM + 1 + j] = acc
+    for j in range(4):
+        cj, sj = ws[SK_C + j], ws[SK_S + j]
+        vf = 0.0                 # velocity forces sum_k K_jk sin(phi_k - phi_j) phid_k^2
+        for k in range(4):
+            kjk = sp[P.SP_K + 4 * j + k]
+            ck, sk = ws[SK_C + k], ws[SK_S + k]
+            vf += kjk * (sk * cj - ck * sj) * y[Y_PHID + k] ** 2
+            ws[SK_MM + 4 * j + k] = kjk * (cj * ck + sj * sk)
+        ws[SK_MM + 5 * j] += sp[P.SP_I + j]
+        ws[SK_B + j] = vf + (-g * cj * sp[P.SP_GK + j] + ws[SK_MOM + j] - (ws[SK_MOM + j + 1] if j < 3 else 0.0))
+    cholesky_solve4(ws, SK_MM, SK_L, SK_B, SK_ACC)
+    comx = comy = comvx = comvy = comax = comay = 0.0
+    for k in range(4):
+        G, ck, sk, pd, pdd = sp[P.SP_GK + k], ws[SK_C + k], ws[SK_S + k], y[Y_PHID + k], ws[SK_ACC + k]
+        comx += G * ck
+        comy += G * sk
+        comvx -= G * sk * pd
+        comvy += G * ck * pd
+        comax += G * (-sk * pdd - ck * pd ** 2)
+        comay += G * (ck * pdd - sk * pd ** 2)
+        dy[Y_PHI + k] = pd
+        dy[Y_PHID + k] = pdd
+        w[W_MOM + k] = ws[SK_MOM + k]
+    w[W_FX] = mtot * (comax / mtot)
+    w[W_FY] = mtot * (comay / mtot + g)
+    w[W_COMX], w[W_COMY], w[W_COMVX], w[W_COMVY] = comx / mtot, comy / mtot, comvx / mtot, comvy / mtot
     for mu in range(NM):
         w[W_LMTC + mu] = lmtc[mu]
+
+
+@njit(cache=True)
+def cholesky_solve4(ws, mm, lo, b, x):
+    """Solve the 4x4 SPD system ws[mm] x = ws[b] into ws[x] (row-major blocks of flat ws; model.skeleton.solve_spd4)."""
+    for j in range(4):
+        s = ws[mm + 5 * j]
+        for k in range(j):
+            s -= ws[lo + 4 * j + k] * ws[lo + 4 * j + k]
+        ws[lo + 5 * j] = math.sqrt(s)
+        for i in range(j + 1, 4):
+            s = ws[mm + 4 * i + j]
+            for k in range(j):
+                s -= ws[lo + 4 * i + k] * ws[lo + 4 * j + k]
+            ws[lo + 4 * i + j] = s / ws[lo + 5 * j]
+    for i in range(4):
+        s = ws[b + i]
+        for k in range(i):
+            s -= ws[lo + 4 * i + k] * ws[x + k]
+        ws[x + i] = s / ws[lo + 5 * i]
+    for i in range(3, -1, -1):
+        s = ws[x + i]
+        for k in range(i + 1, 4):
+            s -= ws[lo + 4 * k + i] * ws[x + k]
+        ws[x + i] = s / ws[lo + 5 * i]
+
+
+@njit(inline="always")
+def compose_jump(muscle_lcerel, muscle_rhs, t, y, z, stim, sp, mp, cp, ip, dy, w):
+    """The jump's rhs from a CE's per-muscle functions: geometry, lcerel, q, each muscle, activation, skeleton."""
+    ws = np.empty(N_WS)
+    lmtc, vmtc, fse, lcerel = ws[WS_LMTC:WS_LMTC + NM], ws[WS_VMTC:WS_VMTC + NM], ws[WS_FSE:WS_FSE + NM], \
+        ws[WS_LCEREL:WS_LCEREL + NM]
+    r = ws[WS_R:WS_R + 3 * NM].reshape((3, NM))
+    mtc_kinematics_into(y[Y_PHI:Y_PHI + 4], y[Y_PHID:Y_PHID + 4], mp, lmtc, vmtc, r)
+    for m in range(NM):
+        lcerel[m] = muscle_lcerel(m, y, z, mp, cp)
+    active_state_into(y, lcerel, mp, ip, w)
+    for m in range(NM):
+        fse[m] = muscle_rhs(m, t, y, z, lmtc[m], vmtc[m], w[W_Q + m], mp, cp, ip, dy, w)
+    activation_rates(y, stim, mp, ip, dy, w)
+    skeleton_rates(y, fse, r, lmtc, sp, ip, dy, w, ws[WS_SKEL:])

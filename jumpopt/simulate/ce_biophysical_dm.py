@@ -21,11 +21,9 @@ from numba import njit
 from ..model import biophysical as B, params as P
 from ..model.hill import force_length
 from .body import (
-    activation_rates,
     active_state,
+    compose_jump,
     mtc_springs,
-    muscle_geometry,
-    skeleton_rates,
 )
 from .layout import (
     ADVANCE_SIG,
@@ -120,16 +118,7 @@ def muscle_rhs(m, t, y, z, lmtc, vmtc, q, mp, cp, ip, dy, w):
 @njit(RHS_SIG, cache=True)
 def rhs(t, y, z, stim, sp, mp, cp, ip, dy, w):
     """The jump: skeleton, gamma, CE work and the biophysical DM blocks, composed from the per-muscle functions."""
-    lmtc, vmtc, r = muscle_geometry(y, mp)
-    lcerel = np.empty(NM)
-    for m in range(NM):
-        lcerel[m] = muscle_lcerel(m, y, z, mp, cp)
-    q = active_state(y, lcerel, mp, ip, w)
-    fse = np.empty(NM)
-    for m in range(NM):
-        fse[m] = muscle_rhs(m, t, y, z, lmtc[m], vmtc[m], q[m], mp, cp, ip, dy, w)
-    activation_rates(y, stim, mp, ip, dy, w)
-    skeleton_rates(y, fse, r, lmtc, sp, ip, dy, w)
+    compose_jump(muscle_lcerel, muscle_rhs, t, y, z, stim, sp, mp, cp, ip, dy, w)
 
 
 @njit(ADVANCE_SIG, cache=True)

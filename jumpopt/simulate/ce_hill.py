@@ -11,8 +11,8 @@ from numba import njit
 from ..model import params as P
 from ..model.hill import force_length, hill_velocity
 from ..model.tendon import spring_force
-from .body import activation_rates, active_state, muscle_geometry, skeleton_rates
-from .layout import ADVANCE_SIG, NM, RHS_SIG, W_FCE, W_FPE, W_FSE, W_LCEREL, W_VCEREL, Y_CE, Y_WORK
+from .body import compose_jump
+from .layout import ADVANCE_SIG, RHS_SIG, W_FCE, W_FPE, W_FSE, W_LCEREL, W_VCEREL, Y_CE, Y_WORK
 
 N_STATES = 6            # lcerel per muscle
 N_Z = 0
@@ -49,16 +49,7 @@ def muscle_rhs(m, t, y, z, lmtc, vmtc, q, mp, cp, ip, dy, w):
 @njit(RHS_SIG, cache=True)
 def rhs(t, y, z, stim, sp, mp, cp, ip, dy, w):
     """The jump: skeleton, gamma, CE work and lcerel, composed from the per-muscle functions."""
-    lmtc, vmtc, r = muscle_geometry(y, mp)
-    lcerel = np.empty(NM)
-    for m in range(NM):
-        lcerel[m] = muscle_lcerel(m, y, z, mp, cp)
-    q = active_state(y, lcerel, mp, ip, w)
-    fse = np.empty(NM)
-    for m in range(NM):
-        fse[m] = muscle_rhs(m, t, y, z, lmtc[m], vmtc[m], q[m], mp, cp, ip, dy, w)
-    activation_rates(y, stim, mp, ip, dy, w)
-    skeleton_rates(y, fse, r, lmtc, sp, ip, dy, w)
+    compose_jump(muscle_lcerel, muscle_rhs, t, y, z, stim, sp, mp, cp, ip, dy, w)
 
 
 @njit(ADVANCE_SIG, cache=True)

@@ -30,7 +30,7 @@ from ..config import MUSCLES
 from ..model import params as P
 from ..model.hill import force_length
 from ..model.huxley import HuxleyRates, bin_grid, bin_rate, force_normaliser, n_iso_vec
-from .body import activation_rates, active_state, mtc_springs, muscle_geometry, skeleton_rates
+from .body import compose_jump, mtc_springs, muscle_geometry
 from .layout import (
     ADVANCE_SIG,
     N_SHARED,
@@ -123,16 +123,7 @@ def muscle_rhs(m, t, y, z, lmtc, vmtc, q, mp, cp, ip, dy, w):
 @njit(RHS_SIG, cache=True)
 def rhs(t, y, z, stim, sp, mp, cp, ip, dy, w):
     """The jump: skeleton, gamma, CE work and per muscle lce, detachment, bins, from the per-muscle functions."""
-    lmtc, vmtc, r = muscle_geometry(y, mp)
-    lcerel = np.empty(NM)
-    for m in range(NM):
-        lcerel[m] = muscle_lcerel(m, y, z, mp, cp)
-    q = active_state(y, lcerel, mp, ip, w)
-    fse = np.empty(NM)
-    for m in range(NM):
-        fse[m] = muscle_rhs(m, t, y, z, lmtc[m], vmtc[m], q[m], mp, cp, ip, dy, w)
-    activation_rates(y, stim, mp, ip, dy, w)
-    skeleton_rates(y, fse, r, lmtc, sp, ip, dy, w)
+    compose_jump(muscle_lcerel, muscle_rhs, t, y, z, stim, sp, mp, cp, ip, dy, w)
 
 
 @njit(cache=True)

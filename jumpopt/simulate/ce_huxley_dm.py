@@ -33,8 +33,8 @@ from numba import njit
 from ..model import params as P
 from ..model.hill import force_length
 from ..model.moments import DMRates, moments_from_shape, shape_rates, steady_shape, true_iso_moments
-from .body import activation_rates, active_state, mtc_springs, muscle_geometry, skeleton_rates
-from .layout import ADVANCE_SIG, N_SHARED, NM, RHS_SIG, W_EXTRA, W_FCE, W_FPE, W_FSE, W_LCEREL, W_VCEREL, Y_WORK
+from .body import compose_jump, mtc_springs
+from .layout import ADVANCE_SIG, N_SHARED, RHS_SIG, W_EXTRA, W_FCE, W_FPE, W_FSE, W_LCEREL, W_VCEREL, Y_WORK
 from .registry import CESetup
 
 # cp layout: rates, source moments, quadrature size, per-muscle blocks, then the blend table (6 nq values)
@@ -95,16 +95,7 @@ def muscle_rhs(m, t, y, z, lmtc, vmtc, q, mp, cp, ip, dy, w):
 @njit(RHS_SIG, cache=True)
 def rhs(t, y, z, stim, sp, mp, cp, ip, dy, w):
     """The jump: skeleton, gamma, CE work and the DM blocks, composed from the per-muscle functions."""
-    lmtc, vmtc, r = muscle_geometry(y, mp)
-    lcerel = np.empty(NM)
-    for m in range(NM):
-        lcerel[m] = muscle_lcerel(m, y, z, mp, cp)
-    q = active_state(y, lcerel, mp, ip, w)
-    fse = np.empty(NM)
-    for m in range(NM):
-        fse[m] = muscle_rhs(m, t, y, z, lmtc[m], vmtc[m], q[m], mp, cp, ip, dy, w)
-    activation_rates(y, stim, mp, ip, dy, w)
-    skeleton_rates(y, fse, r, lmtc, sp, ip, dy, w)
+    compose_jump(muscle_lcerel, muscle_rhs, t, y, z, stim, sp, mp, cp, ip, dy, w)
 
 
 @njit(ADVANCE_SIG, cache=True)

@@ -31,7 +31,7 @@ from ..model import params as P
 from ..model.hill import force_length
 from ..model.huxley import HuxleyRates, n_iso_vec, rate_f, rate_g
 from ..model.tendon import spring_force, spring_stiffness
-from .body import activation_rates, active_state, muscle_geometry, skeleton_rates
+from .body import active_state, compose_jump, muscle_geometry
 from .layout import (
     ADVANCE_SIG,
     NM,
@@ -180,16 +180,7 @@ def muscle_rhs(m, t, y, z, lmtc, vmtc, q, mp, cp, ip, dy, w):
 @njit(RHS_SIG, cache=True)
 def rhs(t, y, z, stim, sp, mp, cp, ip, dy, w):
     """The jump: skeleton and activation with the per-muscle CE functions (moments from the step start)."""
-    lmtc, vmtc, r = muscle_geometry(y, mp)
-    lcerel = np.empty(NM)
-    for m in range(NM):
-        lcerel[m] = muscle_lcerel(m, y, z, mp, cp)
-    q = active_state(y, lcerel, mp, ip, w)
-    fse = np.empty(NM)
-    for m in range(NM):
-        fse[m] = muscle_rhs(m, t, y, z, lmtc[m], vmtc[m], q[m], mp, cp, ip, dy, w)
-    activation_rates(y, stim, mp, ip, dy, w)
-    skeleton_rates(y, fse, r, lmtc, sp, ip, dy, w)
+    compose_jump(muscle_lcerel, muscle_rhs, t, y, z, stim, sp, mp, cp, ip, dy, w)
 
 
 @njit(cache=True)
