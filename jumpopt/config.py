@@ -149,6 +149,7 @@ class IntegratorConfig:
     motion_threshold: float = 0.01    # m/s, COM upward speed that starts pushoff_from_motion
     hold_rest: bool = True            # adaptive, start at rest (docs/model.md §7): held exactly until the first switch
     h0: float = 1e-5                  # s, adaptive: first step at t = 0 and after every switch time (docs/model.md §8)
+    pi_beta: float = 0.04             # adaptive: PI step control exponent beta (Hairer's DOPRI5; 0: the I controller)
 
     def validate(self, p: str) -> None:
         """Check choices and ranges."""
@@ -163,6 +164,8 @@ class IntegratorConfig:
             raise ConfigError(f"{p}.lcerel_min/lcerel_max: expected 0 < lcerel_min < 1 < lcerel_max")
         if self.dt > 1e-2:
             raise ConfigError(f"{p}.dt: expected at most 0.01 s, got {self.dt!r}")
+        if not 0.0 <= self.pi_beta <= 0.1:
+            raise ConfigError(f"{p}.pi_beta: expected a number in [0, 0.1], got {self.pi_beta!r}")
 
 
 @dataclass(frozen=True)

@@ -13,32 +13,39 @@ from numba import njit
 from jumpopt.model import params as P
 from jumpopt.model.tendon import spring_force
 from jumpopt.simulate import ce_hill
-from jumpopt.simulate.body import activation_rates, active_state, muscle_geometry, skeleton_rates
+from jumpopt.simulate.body import compose_jump, muscle_geometry
 from jumpopt.simulate.layout import ADVANCE_SIG, RHS_SIG, W_EXTRA, W_FCE, W_FPE, W_FSE, W_LCEREL, Y_CE, Y_WORK
 from jumpopt.simulate.registry import CEModel, CESetup
 
 TAU = 0.01   # s
 
 
+@njit(cache=True)
+def rigid_lcerel(m, y, z, mp, cp):
+    """lcerel of muscle m (its CE state)."""
+    return y[Y_CE + m]
+
+
+@njit(cache=True)
+def rigid_muscle(m, t, y, z, lmtc, vmtc, q, mp, cp, ip, dy, w):
+    """Muscle m of fixed CE length: lcerel' = 0, F_CE = F_SE - F_PE; returns F_SE."""
+    lcerel = y[Y_CE + m]
+    lce = lcerel * mp[m, P.MP_LCEOPT]
+    fse = spring_force(lmtc - lce, mp[m, P.MP_LSE0], mp[m, P.MP_KSE])
+    fpe = spring_force(lce, mp[m, P.MP_LPE0], mp[m, P.MP_KPE])
+    dy[Y_CE + m] = 0.0
+    dy[Y_WORK + m] = 0.0           # no length change, no CE work
+    w[W_LCEREL + m] = lcerel
+    w[W_FSE + m] = fse
+    w[W_FPE + m] = fpe
+    w[W_FCE + m] = fse - fpe
+    return fse
+
+
 @njit(RHS_SIG, cache=True)
 def rigid_rhs(t, y, z, stim, sp, mp, cp, ip, dy, w):
-    """A CE of fixed length: lcerel' = 0, F_CE = F_SE - F_PE."""
-    lmtc, vmtc, r = muscle_geometry(y, mp)
-    lcerel = y[Y_CE:Y_CE + 6]
-    active_state(y, lcerel, mp, ip, w)
-    fse = np.empty(6)
-    for m in range(6):
-        lce = lcerel[m] * mp[m, P.MP_LCEOPT]
-        fse[m] = spring_force(lmtc[m] - lce, mp[m, P.MP_LSE0], mp[m, P.MP_KSE])
-        fpe = spring_force(lce, mp[m, P.MP_LPE0], mp[m, P.MP_KPE])
-        dy[Y_CE + m] = 0.0
-        dy[Y_WORK + m] = 0.0           # no length change, no CE work
-        w[W_LCEREL + m] = lcerel[m]
-        w[W_FSE + m] = fse[m]
-        w[W_FPE + m] = fpe
-        w[W_FCE + m] = fse[m] - fpe
-    activation_rates(y, stim, mp, ip, dy, w)
-    skeleton_rates(y, fse, r, lmtc, sp, ip, dy, w)
+    """A CE of fixed length, composed by the shared jump composition (docs/model.md §10)."""
+    compose_jump(rigid_lcerel, rigid_muscle, t, y, z, stim, sp, mp, cp, ip, dy, w)
 
 
 @njit(ADVANCE_SIG, cache=True)

@@ -90,7 +90,7 @@ def test_isometric_rhs_is_q_fl_fmax(config):
             dy = np.zeros(y.size)
             w = np.zeros(L.NW)
             CE.muscle_rhs(m, 0.0, y, setup.z, 1.0, 0.0, q, sim.mp, cp, sim.arrays.ip, dy, w)
-            assert w[L.W_FCE + m] == pytest.approx(q * fl * mp[m, P.MP_FMAX], rel=1e-10)
+            assert L.W.get(w, "fce", m) == pytest.approx(q * fl * mp[m, P.MP_FMAX], rel=1e-10)
             rates = dy[off + CE.B_NON:off + CE.B_DRX + 1]
             assert np.abs(rates[:4]).max() < 1e-9 * q and abs(rates[4]) < 1e-9
             assert abs(dy[off + CE.B_LCE]) < 1e-12                  # m/s: no CE motion at rest

@@ -93,11 +93,11 @@ def test_rest_at_start(hill_config, fl, act):
     cfg = variant(hill_config, model__force_length=fl, model__activation=act)
     sim, dy, w = rates_at_start(cfg)
     assert np.abs(dy[L.Y_CE:L.Y_CE + 6]).max() < 1e-9
-    assert np.abs(dy[L.Y_GAMMA:L.Y_GAMMA + 6]).max() < 1e-9
+    assert np.abs(L.Y.get(dy, "gamma")).max() < 1e-9
     if (fl, act) == ("quartic", "lemaire"):
         # docs/model.md §7 quotes "about" these values: agreement to 0.01 rad/s^2
-        np.testing.assert_allclose(dy[L.Y_PHID:L.Y_PHID + 4], [4.44, -0.44, -1.58, -0.06], atol=0.01)
-        printed([w[L.W_FY]], [799.5], 1)
+        np.testing.assert_allclose(L.Y.get(dy, "phid"), [4.44, -0.44, -1.58, -0.06], atol=0.01)
+        printed([L.W.get(w, "fy")], [799.5], 1)
 
 
 def test_com_over_toe_rests_completely(hill_config):
@@ -105,18 +105,18 @@ def test_com_over_toe_rests_completely(hill_config):
     cfg = variant(hill_config, initial_state__com_over_toe=True)
     sim, dy, w = rates_at_start(cfg)
     assert sim.init.phi[0] == pytest.approx(2.26695211705, abs=1e-10)
-    assert np.abs(dy[L.Y_PHID:L.Y_PHID + 4]).max() < 1e-9
+    assert np.abs(L.Y.get(dy, "phid")).max() < 1e-9
     assert np.abs(dy[L.Y_CE:L.Y_CE + 6]).max() < 1e-9
-    assert w[L.W_FY] == pytest.approx(9.81 * sim.arrays.sp[P.SP_MTOT], rel=1e-12)
-    assert abs(w[L.W_COMX]) < 1e-12
+    assert L.W.get(w, "fy") == pytest.approx(9.81 * sim.arrays.sp[P.SP_MTOT], rel=1e-12)
+    assert abs(L.W.get(w, "comx")) < 1e-12
 
 
 def test_explicit_state_is_used_exactly(wong_config):
     """The explicit [initial_state] reaches the integrator unchanged (no re-equilibration)."""
     sim = Simulator(wong_config)
     ic = wong_config.initial_state
-    np.testing.assert_array_equal(sim.y0[L.Y_PHI:L.Y_PHI + 4], ic.phi)
-    np.testing.assert_array_equal(sim.y0[L.Y_GAMMA:L.Y_GAMMA + 6], ic.gamma)
+    np.testing.assert_array_equal(L.Y.get(sim.y0, "phi"), ic.phi)
+    np.testing.assert_array_equal(L.Y.get(sim.y0, "gamma"), ic.gamma)
     np.testing.assert_array_equal(sim.y0[L.Y_CE:L.Y_CE + 6], ic.lcerel)
     np.testing.assert_array_equal(sim.init.stim0, ic.stim0)
     res = sim.run()

@@ -38,7 +38,7 @@ def test_isometric_force_is_q_fl_fmax(huxley_config):
         dy, w = np.zeros_like(y), np.zeros(L.NW)
         ce_huxley.rhs(0.0, y, setup.z, sim.init.stim0.copy(), sim.arrays.sp, sim.mp, setup.cp, sim.arrays.ip, dy, w)
         fl = force_length(lcerel, 0.56, 0, 1e-6)
-        np.testing.assert_allclose(w[L.W_FCE:L.W_FCE + 6], q * fl * FMAX, rtol=1e-13)
+        np.testing.assert_allclose(L.W.get(w, "fce"), q * fl * FMAX, rtol=1e-13)
 
 
 def test_isometric_fixed_point(huxley_config):

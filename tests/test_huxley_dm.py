@@ -160,13 +160,13 @@ def test_isometric_force_is_q_fl_fmax(dm_config, dm_sim):
         setup = ce_huxley_dm.setup(dm_config, sim.arrays, init)
         setup.cp[ce_huxley_dm.CP_BETA] = 0.0      # these lengths do not balance the springs: no drift correction
         y = np.concatenate([sim.y0[:L.N_SHARED], setup.y_ce])
-        y[L.Y_GAMMA:L.Y_GAMMA + 6] = lemaire_gamma_from_q(q, 0.35, 2.0)     # rhs recomputes q from gamma
+        L.Y.get(y, "gamma") = lemaire_gamma_from_q(q, 0.35, 2.0)     # rhs recomputes q from gamma
         dy, w = np.zeros_like(y), np.zeros(L.NW)
         ce_huxley_dm.rhs(0.0, y, setup.z, sim.init.stim0.copy(), sim.arrays.sp, sim.mp, setup.cp, sim.arrays.ip,
                          dy, w)
         fl = force_length(lcerel, 0.56, 0, 1e-6)
-        np.testing.assert_allclose(w[L.W_Q:L.W_Q + 6], q, rtol=1e-13)
-        np.testing.assert_allclose(w[L.W_FCE:L.W_FCE + 6], q * fl * FMAX, rtol=1e-13)
+        np.testing.assert_allclose(L.W.get(w, "q"), q, rtol=1e-13)
+        np.testing.assert_allclose(L.W.get(w, "fce"), q * fl * FMAX, rtol=1e-13)
         for m in range(6):
             off = L.N_SHARED + ce_huxley_dm.NB * m
             shape_rates = dy[off + ce_huxley_dm.B_LQ0:off + ce_huxley_dm.B_LVAR + 1]   # 1/s, h/s, 1/s

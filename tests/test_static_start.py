@@ -49,10 +49,10 @@ def test_shipped_start_is_at_rest(name, sims):
     sim = sims(name)
     assert sim.config.initial_state.com_over_toe
     dy, w = start_rates(sim)
-    assert np.abs(dy[L.Y_PHID:L.Y_PHID + 4]).max() < 1e-9
-    assert np.abs(dy[L.Y_PHI:L.Y_PHI + 4]).max() == 0.0
-    assert np.abs(dy[L.Y_GAMMA:L.Y_GAMMA + 6]).max() < 1e-9
-    assert abs(w[L.W_COMX]) < 1e-12
+    assert np.abs(L.Y.get(dy, "phid")).max() < 1e-9
+    assert np.abs(L.Y.get(dy, "phi")).max() == 0.0
+    assert np.abs(L.Y.get(dy, "gamma")).max() < 1e-9
+    assert abs(L.W.get(w, "comx")) < 1e-12
     assert sim.init.phi[0] == pytest.approx(2.26695211705, abs=1e-10)     # phi_1 solved, phi_2..4 of segpar row 11
     np.testing.assert_array_equal(sim.init.phi[1:], sim.arrays.squat_phi[1:])
 
@@ -61,7 +61,7 @@ def test_phi0_kept_start_is_not_static(hill_config):
     """The named alternative com_over_toe = false keeps phi0 and is not at rest (docs/model.md §7: 4.44 rad/s^2)."""
     sim = Simulator(with_overrides(hill_config, {"initial_state.com_over_toe": False}))
     dy, _ = start_rates(sim)
-    assert dy[L.Y_PHID] == pytest.approx(4.44, abs=0.01)
+    assert L.Y.get(dy, "phid", 0) == pytest.approx(4.44, abs=0.01)
     assert not sim.hold_rest
 
 

@@ -75,6 +75,7 @@ class Simulator:
         opts[I.O_H_MAX] = self.setup.max_step
         opts[I.O_H0] = min(ic.h0, self.setup.max_step)
         opts[I.O_T_OFF] = t_off
+        opts[I.O_PI_BETA] = ic.pi_beta
         return opts
 
     def run(self, switch_times=None, record: bool = True) -> SimResult:

@@ -57,12 +57,12 @@ from .layout import (
 
 # the integrators' vectors, each from one list of fields (docs/model.md §8)
 OPTS = Layout("opts", [(f, 1) for f in ("dt", "t_max", "record_dt", "lcerel_min", "lcerel_max", "motion", "rtol", "atol",
-                                        "h_min", "h0", "h_max", "t_off")])
+                                        "h_min", "h0", "h_max", "t_off", "pi_beta")])
 IOPTS = Layout("iopts", [(f, 1) for f in ("switch_mode", "takeoff", "max_steps", "max_rec", "snap_every", "max_snap")])
 INFO = Layout("info", [(f, 1) for f in ("status", "t_stop", "n_steps", "n_rejected", "n_rhs", "t_motion", "y_last",
                                         "n_rec", "comy", "comvy", "n_snap")])
 (O_DT, O_T_MAX, O_RECORD_DT, O_LCEREL_MIN, O_LCEREL_MAX, O_MOTION, O_RTOL, O_ATOL, O_H_MIN, O_H0, O_H_MAX,
- O_T_OFF) = (OPTS[f] for f, _ in OPTS.fields)
+ O_T_OFF, O_PI_BETA) = (OPTS[f] for f, _ in OPTS.fields)
 N_OPTS = OPTS.size
 IO_SWITCH_MODE, IO_TAKEOFF, IO_MAX_STEPS, IO_MAX_REC, IO_SNAP_EVERY, IO_MAX_SNAP = (IOPTS[f] for f, _ in IOPTS.fields)
 N_IOPTS = IOPTS.size                 # the snapshot indices follow
@@ -468,6 +468,9 @@ def dopri5(rhs, advance, model, y_io, z_io, t_switch, stim0, opts, iopts, rec, s
     run_start(rhs, model, y, z, stim, opts, iopts, rec, snap, k[0], w0, cnt, clk)
     h = opts[O_H0]
     err = 0.0
+    beta = opts[O_PI_BETA]
+    expo = 0.2 - 0.75 * beta          # PI control (Hairer, Norsett & Wanner II §IV.2; beta = 0: I control)
+    err_old = 1e-4
     while cnt[C_EVENT] == EV_NONE:
         if cnt[C_ACC] + cnt[C_REJ] >= max_steps or h < opts[O_H_MIN]:
             run_stop(ST_STEP_CAP, t, cnt, clk)
@@ -491,7 +494,7 @@ def dopri5(rhs, advance, model, y_io, z_io, t_switch, stim0, opts, iopts, rec, s
             continue
         if err > 1.0:
             cnt[C_REJ] += 1
-            h *= max(0.2, 0.9 * err ** -0.2)
+            h *= max(0.2, 0.9 * err ** -expo)
             continue
         cnt[C_ACC] += 1
         dense_coefficients(y, y1, h, k[0], k[2], k[3], k[4], k[5], k[6], cont)
@@ -543,9 +546,11 @@ def dopri5(rhs, advance, model, y_io, z_io, t_switch, stim0, opts, iopts, rec, s
             # the step controller restarts as at t = 0: the steps after a switch depend only on the state
             # there, not on the steps before it (a common shift of all switch times is then invisible)
             h = opts[O_H0]
+            err_old = 1e-4
             continue
         k[0, :] = k[6]
-        h *= min(5.0, max(0.2, 0.9 * err ** -0.2)) if err > 0.0 else 5.0
+        h *= min(5.0, max(0.2, 0.9 * err ** -expo * err_old ** beta)) if err > 0.0 else 5.0
+        err_old = max(err, 1e-4)
     return run_finish(y, z, y_io, z_io, w0, opts, iopts, rec, cnt, clk, info)
 
 

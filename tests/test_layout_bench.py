@@ -1,0 +1,85 @@
+"""Kernel layouts generated from field lists (parameterised by the number of muscles), the method registry,
+and `jumpopt bench` (its JSON shape; speed itself is measured, never asserted)."""
+import json
+
+import numpy as np
+import pytest
+
+from jumpopt import bench
+from jumpopt.cli import main
+from jumpopt.config import IntegratorConfig, load_config, with_overrides
+from jumpopt.errors import ConfigError
+from jumpopt.simulate import Simulator, integrators as I, layout as L
+
+
+def test_jump_layout_offsets_and_sizes():
+    """The six-muscle layout is the documented one (docs/model.md §10); five muscles shrink every block."""
+    y6, w6 = L.jump_layouts(6)
+    assert (y6["phi"], y6["phid"], y6["gamma"], y6["work"], y6.size) == (0, 4, 8, 14, 20)
+    assert [w6[f] for f in ("fy", "comy", "mom", "lcerel", "fce", "stim", "extra0")] == [1, 3, 6, 10, 34, 52, 58]
+    assert w6.size == L.NW == 70 and L.N_SHARED == 20
+    y5, w5 = L.jump_layouts(5)
+    assert y5.size == 8 + 2 * 5 and w5.size == 10 + (8 + L.N_EXTRA) * 5
+    assert w5["fse"] == 10 + 3 * 5
+
+
+def test_layout_accessors():
+    """get/put by name, per-muscle entries, and a one-line error outside a block."""
+    w = np.arange(L.NW, dtype=float)
+    assert L.W.get(w, "fy") == L.W_FY
+    np.testing.assert_array_equal(L.W.get(w, "fce"), np.arange(L.W_FCE, L.W_FCE + 6))
+    assert L.W.get(w, "fce", 2) == L.W_FCE + 2
+    rows = np.tile(w, (3, 1))
+    np.testing.assert_array_equal(L.W.get(rows, "comy"), [L.W_COMY] * 3)
+    y = np.zeros(L.N_SHARED)
+    L.Y.put(y, "gamma", 0.5)
+    assert y[L.Y_GAMMA:L.Y_GAMMA + 6].tolist() == [0.5] * 6 and y.sum() == 3.0
+    with pytest.raises(IndexError, match="fce\\[6\\]"):
+        L.W.get(w, "fce", 6)
+    with pytest.raises(ValueError, match="twice"):
+        L.Layout("x", [("a", 1), ("a", 2)])
+
+
+def test_integrator_vectors_have_no_unused_fields():
+    """Every option/info field has a distinct slot; the method registry matches the config's choices."""
+    assert len(set(I.OPTS.offset.values())) == I.N_OPTS == len(I.OPTS.fields)
+    assert I.INFO.size == 11 and I.IOPTS.size == 6
+    assert set(I.METHODS) == {"adaptive", "heun"}
+    assert I.METHODS["heun"].fixed_step and not I.METHODS["adaptive"].fixed_step
+
+
+def test_pi_beta_validated_and_zero_is_the_i_controller(hill_config):
+    """pi_beta outside [0, 0.1] is refused; with beta = 0 the step sequence differs from PI (both take off)."""
+    with pytest.raises(ConfigError, match="pi_beta"):
+        IntegratorConfig(pi_beta=0.5).validate("integrator")
+    a = Simulator(hill_config).run(record=False)
+    b = Simulator(with_overrides(hill_config, {"integrator.pi_beta": 0.0})).run(record=False)
+    assert a.ok and b.ok and a.n_rhs != b.n_rhs
+    assert abs(a.height - b.height) < 1e-6                 # both within the scipy gate of tests/test_against_scipy.py
+
+
+def test_ga_mix_is_fixed():
+    """200 near-optimal + 200 random patterns on [0, 0.5] s, the same every time."""
+    mix = bench.ga_mix(200)
+    assert len(mix) == 400 and mix == bench.ga_mix(200)
+    arr = np.array(mix)
+    assert arr.min() >= 0.0 and arr.max() <= 0.5
+
+
+def test_bench_json_shape(capsys):
+    """`jumpopt bench --json` prints the documented object; models left out are absent."""
+    assert main(["bench", "--models", "hill-adaptive", "--repeats", "1", "--no-ga", "--no-compile", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert set(out) == {"machine", "models"}
+    m = out["models"]["hill-adaptive"]
+    assert set(m) >= {"ms_per_jump", "rhs", "steps", "us_per_rhs", "x_real_time", "x_hill_adaptive"}
+    assert m["status"] == "ok" and m["x_hill_adaptive"] == 1.0
+    ref = Simulator(load_config(bench.configs_dir() / "hill.toml")).run(bench.P1, record=False)
+    assert (m["rhs"], m["steps"]) == (ref.n_rhs, ref.n_steps)
+
+
+def test_bench_bad_model(capsys):
+    """An unknown model name: one line naming --models, exit 2."""
+    assert main(["bench", "--models", "hill-rk4", "--no-ga", "--no-compile"]) == 2
+    err = capsys.readouterr().err
+    assert "--models" in err and "hill-rk4" in err and len(err.strip().splitlines()) == 1
