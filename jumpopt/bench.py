@@ -66,13 +66,15 @@ def time_model(name: str, repeats: int) -> dict:
     sim = Simulator(_config(name))
     res = sim.run(P1, record=False)
     reps = 1 if name == "huxley" else (max(3, repeats // 3) if name == "hill-heun" else repeats)
-    times = []
+    times, cpu = [], []
     for _ in range(reps):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         res = sim.run(P1, record=False)
         times.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
     sec = float(np.median(times))
-    return {"ms_per_jump": 1e3 * sec, "steps": int(res.n_steps), "rhs": int(res.n_rhs),
+    return {"ms_per_jump": 1e3 * sec, "cpu_ms_per_jump": 1e3 * float(np.median(cpu)), "steps": int(res.n_steps),
+            "rhs": int(res.n_rhs),
             "us_per_rhs": 1e6 * sec / max(int(res.n_rhs), 1), "x_real_time": float(res.pushoff_from_switch) / sec,
             "status": str(res.status), "height": float(res.height), "takeoff_time": float(res.takeoff_time),
             "repeats": reps}

@@ -160,7 +160,7 @@ def test_isometric_force_is_q_fl_fmax(dm_config, dm_sim):
         setup = ce_huxley_dm.setup(dm_config, sim.arrays, init)
         setup.cp[ce_huxley_dm.CP_BETA] = 0.0      # these lengths do not balance the springs: no drift correction
         y = np.concatenate([sim.y0[:L.N_SHARED], setup.y_ce])
-        L.Y.get(y, "gamma") = lemaire_gamma_from_q(q, 0.35, 2.0)     # rhs recomputes q from gamma
+        L.Y.put(y, "gamma", lemaire_gamma_from_q(q, 0.35, 2.0))     # rhs recomputes q from gamma
         dy, w = np.zeros_like(y), np.zeros(L.NW)
         ce_huxley_dm.rhs(0.0, y, setup.z, sim.init.stim0.copy(), sim.arrays.sp, sim.mp, setup.cp, sim.arrays.ip,
                          dy, w)
