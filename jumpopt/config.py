@@ -149,7 +149,7 @@ class IntegratorConfig:
     motion_threshold: float = 0.01    # m/s, COM upward speed that starts pushoff_from_motion
     hold_rest: bool = True            # adaptive, start at rest (docs/model.md §7): held exactly until the first switch
     h0: float = 1e-5                  # s, adaptive: first step at t = 0 and after every switch time (docs/model.md §8)
-    pi_beta: float = 0.04             # adaptive: PI step control exponent beta (Hairer's DOPRI5; 0: the I controller)
+    pi_beta: float = 0.0              # adaptive: PI step control exponent (0: I control; 0.04 fails the 1e-6 rad trajectory gate)
 
     def validate(self, p: str) -> None:
         """Check choices and ranges."""

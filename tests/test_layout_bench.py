@@ -48,12 +48,12 @@ def test_integrator_vectors_have_no_unused_fields():
     assert I.METHODS["heun"].fixed_step and not I.METHODS["adaptive"].fixed_step
 
 
-def test_pi_beta_validated_and_zero_is_the_i_controller(hill_config):
-    """pi_beta outside [0, 0.1] is refused; with beta = 0 the step sequence differs from PI (both take off)."""
+def test_pi_beta_validated_and_changes_the_steps(hill_config):
+    """pi_beta outside [0, 0.1] is refused; PI control (0.04) takes other steps than the default I control."""
     with pytest.raises(ConfigError, match="pi_beta"):
         IntegratorConfig(pi_beta=0.5).validate("integrator")
     a = Simulator(hill_config).run(record=False)
-    b = Simulator(with_overrides(hill_config, {"integrator.pi_beta": 0.0})).run(record=False)
+    b = Simulator(with_overrides(hill_config, {"integrator.pi_beta": 0.04})).run(record=False)
     assert a.ok and b.ok and a.n_rhs != b.n_rhs
     assert abs(a.height - b.height) < 1e-6                 # both within the scipy gate of tests/test_against_scipy.py
 
