@@ -312,6 +312,38 @@ def cmd_study(args) -> int:
     return 0
 
 
+def cmd_reproduce(args) -> int:
+    """jumpopt reproduce: the 2019 study (both models, reference solver, crossing over, gap rows, report)."""
+    from .reproduce import StudySpec, StudyStopped, run_study
+    require("matplotlib", "reproduce")   # the report's figures; checked before the study runs
+    spec = {"name": args.name, "runs_dir": args.runs_dir, "seeds": args.seeds, "gap_evaluations": args.gap_evaluations,
+            "progress": not args.no_progress}
+    for model in ("hill", "huxley"):
+        spec[f"{model}_optimizer"] = getattr(args, f"{model}_optimizer") or args.optimizer
+        budget = getattr(args, f"{model}_max_evaluations") or args.max_evaluations
+        if budget is not None:
+            spec[f"{model}_max_evaluations"] = budget
+        if getattr(args, f"{model}_config"):
+            spec[f"{model}_config"] = str(Path(getattr(args, f"{model}_config")).resolve())
+    for key in ("workers", "executor"):
+        if getattr(args, key) is not None:
+            spec[key] = getattr(args, key)
+    spec = StudySpec(**spec)
+    try:
+        report = run_study(spec, resume=args.resume, allow_code_change=args.allow_code_change,
+                           stop_after_runs=args.stop_after_runs)
+    except (KeyboardInterrupt, StudyStopped) as exc:
+        print(f"jumpopt: {'interrupted' if isinstance(exc, KeyboardInterrupt) else exc}; continue the study with "
+              f"the same options and --resume", file=sys.stderr)
+        return 130
+    if args.json:
+        print(json.dumps(report))
+    else:
+        with open(report["report"]) as fh:
+            print(fh.read())
+    return 0
+
+
 def _plot_fibre(report: dict, traj, path) -> None:
     """Force against time (stretch) or the protocol's curve, with the length path; saved to path."""
     from .analysis.figures import _pyplot
@@ -538,6 +570,31 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--no-progress", action="store_true")
     _add_set(q, "the reference and every solver config")
     q.set_defaults(func=cmd_study)
+
+    p = sub.add_parser("reproduce", help="the 2019 study: both models optimised, reference solver, crossing over, "
+                                         "report with the table and Figs 1-7; resumable")
+    p.add_argument("--name", default="paper", help="study directory name under --runs-dir (default paper)")
+    p.add_argument("--runs-dir", default="runs", help="folder of studies (default runs)")
+    p.add_argument("--optimizer", choices=("ga", "cma"), default="ga", help="optimiser of both models (default ga)")
+    p.add_argument("--hill-optimizer", choices=("ga", "cma"), help="optimiser of the Hill model (overrides --optimizer)")
+    p.add_argument("--huxley-optimizer", choices=("ga", "cma"), help="optimiser of the Huxley model")
+    p.add_argument("--seeds", type=int, default=5, help="seeds per model (1 .. N; default 5)")
+    p.add_argument("--max-evaluations", type=int, metavar="N", help="simulations per seed, both models (default 1e5)")
+    p.add_argument("--hill-max-evaluations", type=int, metavar="N", help="simulations per Hill seed")
+    p.add_argument("--huxley-max-evaluations", type=int, metavar="N", help="simulations per Huxley seed")
+    p.add_argument("--gap-evaluations", type=int, default=300, metavar="N",
+                   help="simulations of each residual-gap row's local re-optimisation (0: fixed pattern only)")
+    p.add_argument("--hill-config", help="Hill config (default configs/paper/hill.toml)")
+    p.add_argument("--huxley-config", help="Huxley config (default configs/paper/huxley-fast.toml)")
+    p.add_argument("--workers", type=int, help="worker processes (run.workers; 0: all CPUs)")
+    p.add_argument("--executor", choices=("serial", "process", "dask"), help="run.executor (default process)")
+    p.add_argument("--resume", action="store_true", help="continue the study in runs/NAME")
+    p.add_argument("--allow-code-change", action="store_true",
+                   help="with --resume: continue runs made by other code (logged in each run's provenance)")
+    p.add_argument("--stop-after-runs", type=int, help=argparse.SUPPRESS)   # test hook: stop after N runs
+    p.add_argument("--no-progress", action="store_true", help="no progress output on stderr")
+    p.add_argument("--json", action="store_true", help="print the table, bands and paths as one JSON object")
+    p.set_defaults(func=cmd_reproduce)
 
     p = sub.add_parser("fibre", help="fibre protocols (isometric, fv, fpca, stretch) for one CE model")
     p.add_argument("protocol", help="isometric, fv, fpca or stretch")
