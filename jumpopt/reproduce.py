@@ -65,7 +65,7 @@ class GapDetail:
     why: str
 
 
-# The residual-gap rows (docs/model.md §16.3): each alternative has a source; no default is changed.
+# The residual-gap rows (docs/model.md §16.1): each alternative has a source; no default is changed.
 GAP_DETAILS = (
     GapDetail("eps", "rate smoothing half-width eps", "0.05 h", {"huxley.eps": 0.1}, ("huxley",),
               "0.1 h: Lemaire's rateFunc_v2 smoothing (0.05 h is rateFunc_v5)"),
