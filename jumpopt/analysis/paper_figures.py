@@ -14,6 +14,7 @@ from .figures import _pyplot
 
 COLOURS = {"hill": "C0", "huxley": "C3"}
 LABELS = {"hill": "Hill", "huxley": "Huxley"}
+STYLES = {"hill": "-", "huxley": "--"}          # the paper's: Hill blue solid, Huxley red dashed
 SEGMENTS = ("foot", "shank", "thigh", "HAT")
 
 
@@ -40,7 +41,7 @@ def fig1_fv(study, ax=None):
                     "huxley").huxley
     v = np.linspace(-12.0, 8.0, 201)
     ax.plot(v, hill_fv_target(v), color=COLOURS["hill"], label="Hill")
-    ax.plot(v, steady_fv(v, HuxleyRates(h.f1, h.g1, h.g2, h.g3, h.eps, h.sf)), "--", color=COLOURS["huxley"],
+    ax.plot(v, steady_fv(v, HuxleyRates(h.f1, h.g1, h.g2, h.g3, h.eps, h.sf)), STYLES["huxley"], color=COLOURS["huxley"],
             label="Huxley (steady state)")
     ax.axhline(0, color="0.7", lw=0.6)
     ax.axvline(0, color="0.7", lw=0.6)
@@ -71,8 +72,10 @@ def fig3_grf(study, ax=None):
     ax = _axes(ax)
     for model in ("hill", "huxley"):
         traj, t = _relative(study, model)
-        ax.plot(t, traj["grf_y"], color=COLOURS[model], label=f"{LABELS[model]} vertical")
-        ax.plot(t, traj["grf_x"], ":", color=COLOURS[model], label=f"{LABELS[model]} horizontal")
+        ax.plot(t, traj["grf_y"], STYLES[model], color=COLOURS[model], label=f"{LABELS[model]} vertical")
+        ax.plot(t, traj["grf_x"], STYLES[model], color=COLOURS[model], lw=0.8, label=f"{LABELS[model]} horizontal")
+    start = max(study.optima[m]["pushoff_from_switch"] for m in ("hill", "huxley"))
+    ax.set_xlim(-start - 0.02, 0.005)              # the push-off (before the first switch the body is at rest)
     ax.axhline(0, color="k", lw=0.5)
     ax.set_xlabel("time relative to take-off (s)")
     ax.set_ylabel("ground reaction force (N)")
@@ -87,8 +90,8 @@ def fig4_phase(study, axes=None):
     for k, ax in enumerate(axes):
         for model in ("hill", "huxley"):
             traj = study.trajectories[model]
-            ax.plot(np.degrees(traj[f"phi{k + 1}"]), np.degrees(traj[f"phid{k + 1}"]), color=COLOURS[model],
-                    label=LABELS[model])
+            ax.plot(np.degrees(traj[f"phi{k + 1}"]), np.degrees(traj[f"phid{k + 1}"]), STYLES[model],
+                    color=COLOURS[model], label=LABELS[model])
         ax.set_title(SEGMENTS[k])
         ax.set_xlabel("angle (deg)")
     axes[0].set_ylabel("angular velocity (deg/s)")
@@ -101,13 +104,13 @@ def fig5_vas_fv(study, ax=None):
     ax = _axes(ax)
     for model in ("hill", "huxley"):
         traj = study.trajectories[model]
-        ax.plot(traj["vcerel_vas"], traj["fce_vas"], color=COLOURS[model], label=LABELS[model])
+        ax.plot(traj["vcerel_vas"], traj["fce_vas"], STYLES[model], color=COLOURS[model], label=LABELS[model])
     if study.reference_trajectory is not None:
         traj = study.reference_trajectory
         ax.plot(traj["vcerel_vas"], traj["fce_vas"], ":", color="k", lw=1, label="Huxley, reference solver")
     ax.axvline(0, color="0.7", lw=0.6)
     ax.set_xlabel("vasti CE velocity (lce_opt/s, < 0 shortening)")
-    ax.set_ylabel("vasti CE force (N)")
+    ax.set_ylabel("vasti CE force (N, two legs)")
     ax.legend(fontsize=8)
     return ax
 
@@ -120,7 +123,7 @@ def fig6_work(study, ax=None):
         ax.bar(x + (k - 0.5) * 0.38, study.optima[model]["ce_work"], width=0.38, color=COLOURS[model],
                label=LABELS[model])
     ax.set_xticks(x, MUSCLES)
-    ax.set_ylabel("CE work (J)")
+    ax.set_ylabel("CE work to take-off (J, two legs)")
     ax.legend()
     return ax
 
