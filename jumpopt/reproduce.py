@@ -183,21 +183,36 @@ def seeds(spec: StudySpec) -> list[int]:
 # ---------------------------------------------------------------------------------------------
 # the study
 
+def _config_hashes(spec: StudySpec) -> dict:
+    """The config hash of each model's paper config (what --resume compares, not the file's path)."""
+    from .config import config_hash
+    return {f"{m}_config_hash": config_hash(base_config(spec, m)) for m in MODELS}
+
+
 def _open_study(spec: StudySpec, resume: bool) -> None:
-    """Create the study directory, or check it against spec when resuming (never silently overwritten)."""
+    """Create the study directory, or check it against spec when resuming (never silently overwritten).
+
+    On resume every setting must match study.json except the config paths, whose configs are compared by their
+    hash (a checkout elsewhere resumes the study); each run directory checks its own config hash as well.
+    """
     p, f = spec.path, spec.path / "study.json"
     if not resume:
         if p.exists():
             raise RunDirError(f"{p}: a study exists; add --resume to continue it, or choose another --name")
         p.mkdir(parents=True)
         from .runner import provenance
-        write_json_atomic(f, {"spec": spec.science(), "provenance": provenance.current(),
-                              "started": time.strftime("%Y-%m-%d %H:%M:%S")})
+        write_json_atomic(f, {"spec": spec.science(), "configs": _config_hashes(spec),
+                              "provenance": provenance.current(), "started": time.strftime("%Y-%m-%d %H:%M:%S")})
         return
     if not f.is_file():
         raise RunDirError(f"{p}: no study to resume (no study.json)")
-    stored = json.loads(f.read_text())["spec"]
-    now = json.loads(json.dumps(spec.science()))
+    meta = json.loads(f.read_text())
+    paths = {f"{m}_config" for m in MODELS}
+    stored = {k: v for k, v in meta["spec"].items() if k not in paths}
+    now = {k: v for k, v in json.loads(json.dumps(spec.science())).items() if k not in paths}
+    if "configs" in meta:
+        stored.update(meta["configs"])
+        now.update(_config_hashes(spec))
     diff = [k for k in sorted(set(stored) | set(now)) if stored.get(k) != now.get(k)]
     if diff:
         k = diff[0]
@@ -217,12 +232,17 @@ def _run_finished(path: Path) -> bool:
 
 def _optimise(spec: StudySpec, allow_code_change: bool, stop_after_runs: int | None) -> None:
     """Every model and seed: start, resume or skip its run directory."""
+    from .config import config_hash
     from .runner import RunDir, optimize
     done = 0
     for model in MODELS:
         for seed in seeds(spec):
             cfg = run_config(spec, model, seed)
             path = spec.path / cfg.run.name
+            stored = RunDir(path).stored_hash()
+            if stored is not None and stored != config_hash(cfg):
+                raise RunDirError(f"{path}: holds a run of another config (config_hash {stored}, this study's "
+                                  f"{config_hash(cfg)}); resume with the options and configs the study started with")
             if _run_finished(path):
                 continue
             resume = RunDir(path).stored_hash() is not None
@@ -507,8 +527,8 @@ def results_table(study: Study) -> pd.DataFrame:
          _m(o["huxley"]["pushoff_from_switch"]), "0.294", "0.295"),
         ("push-off from the start of motion (s)", _m(o["hill"]["pushoff_from_motion"]),
          _m(o["huxley"]["pushoff_from_motion"]), "0.294", "0.295"),
-        (f"spread over seeds (max − min; {ns['hill']} / {ns['huxley']} seeds)", _mm(f["hill_spread"]),
-         _mm(f["huxley_spread"]), "< 1 mm", "< 1 mm"),
+        (f"spread over seeds (max − min; {ns['hill']} / {ns['huxley']} seeds)", f"{1e3 * f['hill_spread']:.2f} mm",
+         f"{1e3 * f['huxley_spread']:.2f} mm", "< 1 mm", "< 1 mm"),
         ("loss when the other model's optimum is used", _mm(c["huxley_on_hill"]["loss"]),
          _mm(c["hill_on_huxley"]["loss"]), "≈ 5 mm", "≈ 5 mm"),
         ("Huxley − Hill (optimisation model / reference solver)", "",

@@ -11,6 +11,7 @@ from jumpopt.simulate import Simulator
 
 TINY = ["--seeds", "2", "--max-evaluations", "300", "--gap-evaluations", "10", "--executor", "serial", "--no-progress"]
 NOTEBOOK = Path(__file__).resolve().parents[1] / "notebooks" / "paper.ipynb"
+CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 
 
 @pytest.fixture(scope="module")
@@ -92,6 +93,8 @@ def test_bad_input_is_one_line_exit_2(tiny, tmp_path, capsys):
     cases = [(base + ["--name", "tiny", *TINY[:4]], "a study exists; add --resume"),
              (base + ["--name", "tiny", "--seeds", "3", "--max-evaluations", "300", "--gap-evaluations", "10",
                       "--resume"], "the study was started with seeds = 2, not 3"),
+             (base + ["--name", "tiny", *TINY[:6], "--resume", "--hill-config", str(CONFIGS / "hill.toml")],
+              "the study was started with hill_config_hash"),
              (base + ["--name", "missing", "--resume"], "no study to resume"),
              (base + ["--name", "x", "--seeds", "0"], "--seeds: expected a positive integer"),
              (base + ["--name", "x", "--max-evaluations", "-5"], "expected a positive integer"),

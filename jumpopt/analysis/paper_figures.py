@@ -35,10 +35,9 @@ def fig1_fv(study, ax=None):
     """Fig. 1: steady F-v of the Hill CE (the fit target) and of the Huxley CE at the study's rates (q = f_L = 1)."""
     from ..crossbridge import hill_fv_target, steady_fv
     from ..model.huxley import HuxleyRates
-    from ..reproduce import StudySpec, base_config
+    from .runs import load_run
     ax = _axes(ax)
-    h = base_config(StudySpec(**{k: v for k, v in study.spec.items() if k in StudySpec.__dataclass_fields__}),
-                    "huxley").huxley
+    h = load_run(study.best_run("huxley")["run_dir"]).load_config().huxley     # the rates the study ran with
     v = np.linspace(-12.0, 8.0, 201)
     ax.plot(v, hill_fv_target(v), color=COLOURS["hill"], label="Hill")
     ax.plot(v, steady_fv(v, HuxleyRates(h.f1, h.g1, h.g2, h.g3, h.eps, h.sf)), STYLES["huxley"], color=COLOURS["huxley"],
