@@ -337,19 +337,19 @@ def _crossover_stage(spec: StudySpec, runs: pd.DataFrame) -> dict:
 
 
 def _local_optimum(spec: StudySpec, config: Config, T: tuple, seed: int = 1) -> tuple[float, tuple, int]:
-    """CMA-ES in a box of +-gap_box around T (shifted so it stays in the bounds; a common shift is invisible at a start
-    at rest, docs/model.md §8): (best height, its switch times, simulations)."""
+    """CMA-ES in a box of +-gap_box around T, moved so its first switch sits gap_box above the lower bound (a common
+    shift is invisible at a start at rest, docs/model.md §8): (best height, its switch times, simulations)."""
     from .ga import run as run_controller
     from .ga.cmaes import CMAES
     from .runner.evaluator import Evaluator
     from .runner.executors import pool_from_config
     lo0, hi0 = config.optimizer.bounds()
     d = spec.gap_box
-    shift = max(0.0, max(lo0[k] - (T[k] - d) for k in range(6)))
+    shift = max(lo0) + d - min(T)               # the pattern moved so that its first switch is at max(t_lo) + box
     centre = np.asarray(T) + shift
     lo, hi = centre - d, centre + d
-    if np.any(hi > np.asarray(hi0)):
-        raise JumpoptError(f"gap stage: the box +-{d} s around the optimum leaves the switch-time bounds")
+    if np.any(lo < np.asarray(lo0)) or np.any(hi > np.asarray(hi0)):
+        raise JumpoptError(f"gap stage: the box +-{d} s around the optimum does not fit in the switch-time bounds")
     run_cfg = with_overrides(config, {"run.workers": spec.workers, "run.executor": spec.executor})
     pool = pool_from_config(Evaluator(run_cfg), run_cfg.run)
     best = {"h": -math.inf, "x": tuple(T), "n": 0}
