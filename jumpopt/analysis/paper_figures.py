@@ -62,7 +62,7 @@ def fig2_switch_times(study, ax=None):
     ax.axvline(0, color="k", lw=1)
     ax.set_yticks(y, MUSCLES)
     ax.set_xlabel("stimulation onset relative to take-off (s)")
-    ax.legend(loc="lower left")
+    ax.legend(loc="lower left", bbox_to_anchor=(0.0, 1.0), ncol=2, frameon=False)
     return ax
 
 
