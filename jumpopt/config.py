@@ -473,9 +473,10 @@ def parse_value(text: str):
     try:
         return tomllib.loads(f"v = {text}")["v"]
     except tomllib.TOMLDecodeError:
-        if text.replace("_", "").replace("-", "").isalnum() and not text[:1].isdigit():
-            return text
-        raise ConfigError(f"--set: cannot parse value {text!r}") from None
+        if text and all(c.isalnum() or c in "_-./" for c in text) and not text[:1].isdigit():
+            return text                         # a bare word or path, e.g. nojf or data/rates.toml
+        raise ConfigError(f"--set: cannot parse value {text!r} (expected a TOML value: a number, true/false, "
+                          f"a bare word or path, or a quoted string)") from None
 
 
 def with_overrides(config: Config, overrides: dict) -> Config:

@@ -77,6 +77,9 @@ def test_overrides(hill_config):
         with_overrides(hill_config, {"integ.dt": 1e-5})
     assert parse_value("1e-5") == 1e-5 and parse_value("heun") == "heun" and parse_value("[1, 2]") == [1, 2]
     assert parse_value("true") is True
+    assert parse_value("/tmp/rates.toml") == "/tmp/rates.toml" and parse_value("data/a-b_c.toml") == "data/a-b_c.toml"
+    with pytest.raises(ConfigError, match="cannot parse value '1x/2'"):
+        parse_value("1x/2")
 
 
 def test_parameter_set_from_file(tmp_path):
