@@ -12,7 +12,6 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-from scipy.optimize import brentq
 
 from .config import Config
 from .errors import ConfigError
@@ -52,7 +51,27 @@ def com_over_toe_phi1(phi, sp) -> float:
         trial = np.array([phi1, *phi[1:]])
         return com_state(trial, np.zeros(4), a, m)[0]
 
-    return brentq(com_x, phi[0] - 0.5, phi[0] + 0.5, xtol=1e-15, rtol=1e-15)
+    return bisect_root(com_x, phi[0] - 0.5, phi[0] + 0.5)
+
+
+def bisect_root(f, a: float, b: float) -> float:
+    """The root of f in [a, b] by bisection to the last bit (f(a), f(b) of opposite sign; no scipy import on this path)."""
+    fa, fb = f(a), f(b)
+    if fa == 0.0 or fb == 0.0:
+        return a if fa == 0.0 else b
+    if (fa > 0.0) == (fb > 0.0):
+        raise ValueError(f"no sign change of the root function on [{a}, {b}]")
+    while True:
+        mid = 0.5 * (a + b)
+        if not a < mid < b:                     # the bracket is two adjacent doubles
+            return a if abs(fa) <= abs(fb) else b
+        fm = f(mid)
+        if fm == 0.0:
+            return mid
+        if (fm > 0.0) == (fa > 0.0):
+            a, fa = mid, fm
+        else:
+            b, fb = mid, fm
 
 
 def equilibrium_state(config: Config, arrays: P.ModelArrays) -> InitialState:

@@ -121,3 +121,25 @@ def test_explicit_state_is_used_exactly(wong_config):
     np.testing.assert_array_equal(sim.init.stim0, ic.stim0)
     res = sim.run()
     assert res.trajectory["phi1"].iloc[0] == ic.phi[0]
+
+
+def test_bisect_root_reaches_adjacent_doubles():
+    """The static start's root finder: the cube root of 2 to one ulp, and a bracket without a sign change refused."""
+    import math
+
+    from jumpopt.equilibrium import bisect_root
+    r = bisect_root(lambda x: x ** 3 - 2.0, 0.0, 2.0)
+    assert abs(r - 2.0 ** (1.0 / 3.0)) <= math.ulp(r)
+    with pytest.raises(ValueError, match="no sign change"):
+        bisect_root(lambda x: x * x + 1.0, -1.0, 1.0)
+
+
+def test_simulating_without_record_imports_no_pandas():
+    """An optimiser's jump (record=False) loads neither pandas nor scipy.optimize: the warm start stays short."""
+    import subprocess
+    import sys
+    code = ("import sys; from jumpopt.config import load_config; from jumpopt.simulate import Simulator; "
+            "Simulator(load_config('configs/quick.toml')).run(record=False); "
+            "print('pandas' in sys.modules, 'scipy.optimize' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
+    assert out == ["False", "False"]
