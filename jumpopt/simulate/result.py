@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import enum
 from dataclasses import dataclass, field
-
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -108,5 +107,5 @@ def trajectory_frame(rec: np.ndarray, extra_columns=()) -> pd.DataFrame:
     cols["com_vy"] = w[:, L.W_COMVY]
     cols["grf_x"] = w[:, L.W_FX]
     cols["grf_y"] = w[:, L.W_FY]
-    import pandas as pd                          # here, not at import: an optimiser's jumps record nothing
+    import pandas as pd  # here, not at import: an optimiser's jumps record nothing
     return pd.DataFrame(cols)
