@@ -34,7 +34,7 @@ def mtc_kinematics(phi, phid, mp):
     return lmtc, vmtc, r
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def mtc_kinematics_into(phi, phid, mp, lmtc, vmtc, r):
     """mtc_kinematics written into lmtc, vmtc (n) and r (3 x n) (no allocation)."""
     n = mp.shape[0]

@@ -43,7 +43,7 @@ def active_state(y, lcerel, mp, ip, w):
     return w[W_Q:W_Q + NM].copy()
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def active_state_into(y, lcerel, mp, ip, w):
     """q per muscle from gamma into w (no allocation)."""
     for m in range(NM):
@@ -55,7 +55,7 @@ def active_state_into(y, lcerel, mp, ip, w):
             w[W_Q + m] = act.hatze_q(gamma, rho, mp[m, P.MP_Q0_HATZE], mp[m, P.MP_EXPHAT])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def activation_rates(y, stim, mp, ip, dy, w):
     """dgamma/dt per muscle into dy (Lemaire or Hatze form); STIM stored in w."""
     for m in range(NM):
@@ -74,7 +74,7 @@ SK_C, SK_S, SK_MOM, SK_B, SK_MM, SK_L, SK_ACC = 0, 4, 8, 12, 16, 32, 48
 N_WS = WS_SKEL + 52
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def skeleton_rates(y, fse, r, lmtc, sp, ip, dy, w, ws):
     """dphi/dt, dphid/dt into dy from the SEE forces; moments, COM and toe reaction into w (docs/model.md §2, §3).
 
@@ -125,7 +125,7 @@ def skeleton_rates(y, fse, r, lmtc, sp, ip, dy, w, ws):
         w[W_LMTC + mu] = lmtc[mu]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def cholesky_solve4(ws, mm, lo, b, x):
     """Solve the 4x4 SPD system ws[mm] x = ws[b] into ws[x] (row-major blocks of flat ws; model.skeleton.solve_spd4)."""
     for j in range(4):
