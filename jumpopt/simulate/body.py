@@ -12,7 +12,7 @@ import numpy as np
 from numba import njit
 
 from ..model import activation as act, params as P
-from ..model.geometry import mtc_kinematics, mtc_kinematics_into
+from ..model.geometry import mtc_kinematics
 from ..model.skeleton import heel_moment
 from ..model.tendon import spring_force, spring_stiffness
 from .layout import NM, W_COMVX, W_COMVY, W_COMX, W_COMY, W_FX, W_FY, W_LMTC, W_MOM, W_Q, W_STIM, Y_GAMMA, Y_PHI, Y_PHID
@@ -44,14 +44,14 @@ def active_state(y, lcerel, mp, ip, w):
 
 
 @njit(cache=True, inline="always")
-def active_state_into(y, lcerel, mp, ip, w):
-    """q per muscle from gamma into w (no allocation)."""
+def active_state_into(y, lcerel, mp, ip, w, k0=0):
+    """q per muscle from gamma into w (no allocation); lcerel of muscle m at lcerel[k0 + m]."""
     for m in range(NM):
         gamma = y[Y_GAMMA + m]
         if ip[P.IP_ACTIVATION] == P.ACT_LEMAIRE:
             w[W_Q + m] = act.lemaire_q(gamma, mp[m, P.MP_ACT_K], mp[m, P.MP_ACT_N], mp[m, P.MP_QMIN])
         else:
-            rho = act.hatze_rho(lcerel[m], mp[m, P.MP_GETAL], mp[m, P.MP_RLDAK], mp[m, P.MP_INTS])
+            rho = act.hatze_rho(lcerel[k0 + m], mp[m, P.MP_GETAL], mp[m, P.MP_RLDAK], mp[m, P.MP_INTS])
             w[W_Q + m] = act.hatze_q(gamma, rho, mp[m, P.MP_Q0_HATZE], mp[m, P.MP_EXPHAT])
 
 
@@ -70,15 +70,16 @@ def activation_rates(y, stim, mp, ip, dy, w):
 # scratch of one rhs call: lmtc, vmtc, r (3 x NM), fse, lcerel, then the skeleton's (cos, sin, moments, the
 # generalised forces, the mass matrix, its Cholesky factor, phidd)
 WS_LMTC, WS_VMTC, WS_R, WS_FSE, WS_LCEREL, WS_SKEL = 0, NM, 2 * NM, 5 * NM, 6 * NM, 7 * NM
-SK_C, SK_S, SK_MOM, SK_B, SK_MM, SK_L, SK_ACC = 0, 4, 8, 12, 16, 32, 48
+SK_C, SK_S, SK_MOM, SK_B, SK_MM, SK_L, SK_ACC = (WS_SKEL + k for k in (0, 4, 8, 12, 16, 32, 48))
 N_WS = WS_SKEL + 52
 
 
 @njit(cache=True, inline="always")
-def skeleton_rates(y, fse, r, lmtc, sp, ip, dy, w, ws):
+def skeleton_rates(y, sp, ip, dy, w, ws):
     """dphi/dt, dphid/dt into dy from the SEE forces; moments, COM and toe reaction into w (docs/model.md §2, §3).
 
-    One fused pass over flat scratch ws (52 floats; no views, no allocation) of the equations of
+    F_SE, moment arms and lmtc are read from the flat scratch ws (WS_FSE, WS_R, WS_LMTC), and the skeleton's own
+    52 floats follow at WS_SKEL (no views, no allocation). One fused pass of the equations of
     model.skeleton.segment_accelerations and com_kinematics (the same operations in the same order):
     M phidd = c + Q_g + Q_M with M_jk = K_jk cos(phi_j - phi_k) + I_j delta_jk, solved by Cholesky.
     """
@@ -93,7 +94,7 @@ def skeleton_rates(y, fse, r, lmtc, sp, ip, dy, w, ws):
         for j in range(3):       # M_j = -sum_m r_jm F_SE,m (docs/model.md §3)
             acc = 0.0
             for m in range(NM):
-                acc -= r[j, m] * fse[m]
+                acc -= ws[WS_R + NM * j + m] * ws[WS_FSE + m]
             ws[SK_MOM + 1 + j] = acc
     for j in range(4):
         cj, sj = ws[SK_C + j], ws[SK_S + j]
@@ -122,7 +123,7 @@ def skeleton_rates(y, fse, r, lmtc, sp, ip, dy, w, ws):
     w[W_FY] = mtot * (comay / mtot + g)
     w[W_COMX], w[W_COMY], w[W_COMVX], w[W_COMVY] = comx / mtot, comy / mtot, comvx / mtot, comvy / mtot
     for mu in range(NM):
-        w[W_LMTC + mu] = lmtc[mu]
+        w[W_LMTC + mu] = ws[WS_LMTC + mu]
 
 
 @njit(cache=True, inline="always")
@@ -150,18 +151,36 @@ def cholesky_solve4(ws, mm, lo, b, x):
         ws[x + i] = s / ws[lo + 5 * i]
 
 
+@njit(cache=True, inline="always")
+def mtc_kinematics_ws(y, mp, ws):
+    """model.geometry.mtc_kinematics_into on the skeleton state y, into ws[WS_LMTC], ws[WS_VMTC], ws[WS_R] (same operations)."""
+    for m in range(NM):
+        ws[WS_LMTC + m] = 0.0
+        ws[WS_VMTC + m] = 0.0
+    for j in range(3):
+        rel = y[Y_PHI + j + 1] - y[Y_PHI + j]
+        rel_d = y[Y_PHID + j + 1] - y[Y_PHID + j]
+        for m in range(NM):
+            a1, a2 = mp[m, P.MP_A1 + j], mp[m, P.MP_A2 + j]
+            r = a1 + 2.0 * a2 * rel
+            ws[WS_R + NM * j + m] = r
+            ws[WS_LMTC + m] += mp[m, P.MP_A0 + j] + (a1 + a2 * rel) * rel
+            ws[WS_VMTC + m] += r * rel_d
+
+
 @njit(inline="always")
 def compose_jump(muscle_lcerel, muscle_rhs, t, y, z, stim, sp, mp, cp, ip, dy, w):
-    """The jump's rhs from a CE's per-muscle functions: geometry, lcerel, q, each muscle, activation, skeleton."""
+    """The jump's rhs from a CE's per-muscle functions: geometry, lcerel, q, each muscle, activation, skeleton.
+
+    Everything goes through one flat scratch vector indexed by offsets (no array views: each view would cost a
+    reference count pair per call).
+    """
     ws = np.empty(N_WS)
-    lmtc, vmtc, fse, lcerel = ws[WS_LMTC:WS_LMTC + NM], ws[WS_VMTC:WS_VMTC + NM], ws[WS_FSE:WS_FSE + NM], \
-        ws[WS_LCEREL:WS_LCEREL + NM]
-    r = ws[WS_R:WS_R + 3 * NM].reshape((3, NM))
-    mtc_kinematics_into(y[Y_PHI:Y_PHI + 4], y[Y_PHID:Y_PHID + 4], mp, lmtc, vmtc, r)
+    mtc_kinematics_ws(y, mp, ws)
     for m in range(NM):
-        lcerel[m] = muscle_lcerel(m, y, z, mp, cp)
-    active_state_into(y, lcerel, mp, ip, w)
+        ws[WS_LCEREL + m] = muscle_lcerel(m, y, z, mp, cp)
+    active_state_into(y, ws, mp, ip, w, WS_LCEREL)
     for m in range(NM):
-        fse[m] = muscle_rhs(m, t, y, z, lmtc[m], vmtc[m], w[W_Q + m], mp, cp, ip, dy, w)
+        ws[WS_FSE + m] = muscle_rhs(m, t, y, z, ws[WS_LMTC + m], ws[WS_VMTC + m], w[W_Q + m], mp, cp, ip, dy, w)
     activation_rates(y, stim, mp, ip, dy, w)
-    skeleton_rates(y, fse, r, lmtc, sp, ip, dy, w, ws[WS_SKEL:])
+    skeleton_rates(y, sp, ip, dy, w, ws)

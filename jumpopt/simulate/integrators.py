@@ -80,33 +80,33 @@ MODEL = types.Tuple((V, M2, V, IV))  # (sp, mp, cp, ip)
 INTEGRATOR_SIG = types.int64(RHS_TYPE, ADVANCE_TYPE, MODEL, V, V, V, V, V, IV, M2, M2, V)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def call_rhs(rhs, model, t, y, z, stim, dy, w):
     """rhs(t, y, z, stim) of the model tuple (sp, mp, cp, ip): derivative into dy, diagnostics into w."""
     rhs(t, y, z, stim, model[0], model[1], model[2], model[3], dy, w)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def call_advance(advance, model, t0, y0, t1, y1, z, z_new, stim):
     """The CE model's exact between-step update of z over the accepted step (t0, y0) -> (t1, y1)."""
     return advance(t0, y0, t1, y1, z, z_new, stim, model[0], model[1], model[2], model[3])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def stims_stage(t, t_switch, stim0, out):
     """STIM at stage time t: 1 where t > T, else stim0 (docs/model.md §6)."""
     for m in range(t_switch.size):
         out[m] = 1.0 if t > t_switch[m] else stim0[m]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def stims_from_step_start(t0, t_switch, stim0, out):
     """STIM for every stage of a step starting at t0: switched where t0 >= T (right-hand limit)."""
     for m in range(t_switch.size):
         out[m] = 1.0 if t0 >= t_switch[m] else stim0[m]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def all_finite(v):
     """True when every entry is finite."""
     for x in v:
@@ -115,7 +115,7 @@ def all_finite(v):
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def guard_margin(w, lo, hi):
     """Smallest distance of any lcerel inside (lo, hi); negative when a guard is crossed."""
     g = np.inf
@@ -125,7 +125,7 @@ def guard_margin(w, lo, hi):
     return g
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def record_row(rec, k, t, y, w):
     """Store t, the shared states and w in row k of the trajectory buffer."""
     rec[k, 0] = t
@@ -133,7 +133,7 @@ def record_row(rec, k, t, y, w):
     rec[k, 1 + N_SHARED:] = w
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def track_motion(t0, v0, t1, v1, thr, t_motion):
     """Onset of upward COM motion: the last upward crossing of vy = thr (linear in the step), -1 after a fall below."""
     if v1 <= thr:
@@ -143,7 +143,7 @@ def track_motion(t0, v0, t1, v1, thr, t_motion):
     return t_motion
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def grid_time(n, inv_dt, dt):
     """Time of uniform grid point n: n/N when N = 1/dt is an integer (exact decimals), else n dt."""
     return n / inv_dt if inv_dt > 0.0 else n * dt
@@ -181,7 +181,7 @@ def take_snapshot(snap, k, t, y, iopts):
         snap[k, 1 + j] = y[iopts[N_IOPTS + j]]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def run_snapshot(snap, t, y, iopts, n_steps, cnt):
     """A snapshot row every snap_every accepted steps (while there is room)."""
     every = iopts[IO_SNAP_EVERY]
@@ -190,7 +190,7 @@ def run_snapshot(snap, t, y, iopts, n_steps, cnt):
         cnt[C_SNAP] += 1
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def run_commit(advance, model, t0, y0, t1, y1, z, z_new, stim, w0, w1, opts, cnt, clk):
     """Commit an accepted step: the CE's exact update of z (into z_new), motion onset and COM height.
 
@@ -206,7 +206,7 @@ def run_commit(advance, model, t0, y0, t1, y1, z, z_new, stim, w0, w1, opts, cnt
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def run_stop(status, t_stop, cnt, clk):
     """End the integration with a status at t_stop."""
     cnt[C_STATUS] = status
@@ -364,7 +364,7 @@ def dense_coefficients(y0, y1, h, k1, k3, k4, k5, k6, k7, cont):
         cont[4, i] = h * (D1 * k1[i] + D3 * k3[i] + D4 * k4[i] + D5 * k5[i] + D6 * k6[i] + D7 * k7[i])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def dense_eval(cont, theta, out):
     """State at fraction theta of the step from the dense-output rows."""
     s = 1.0 - theta
@@ -372,7 +372,7 @@ def dense_eval(cont, theta, out):
         out[i] = cont[0, i] + theta * (cont[1, i] + s * (cont[2, i] + theta * (cont[3, i] + s * cont[4, i])))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def event_value(kind, rhs, model, t, y, z, stim, dy, w, opts):
     """Event function at (t, y): F_y for take-off, the lcerel guard margin for guards."""
     call_rhs(rhs, model, t, y, z, stim, dy, w)
