@@ -196,33 +196,78 @@ def support_indices(shift, dx, eps, kb):
 
 
 @njit(cache=True)
+def magnus_update(n, xa, xb, aa, ab, hs, f1, g1, g2, g3, eps):
+    """One bin over one sub-step: the two-point Magnus update with Gauss points at xa, xb (h), sources aa, ab (D.3)."""
+    fa = rate_f(xa, f1, eps)
+    ka = fa + rate_g(xa, g1, g2, g3, eps)
+    fb = rate_f(xb, f1, eps)
+    kb_ = fb + rate_g(xb, g1, g2, g3, eps)
+    big = 0.5 * hs * (ka + kb_)
+    alpha = 0.5 * hs * (aa * fa + ab * fb) + MAGNUS * hs * hs * (ka * ab * fb - kb_ * aa * fa)
+    e = math.exp(-big)
+    phi = (1.0 - e) / big if big > 1e-12 else 1.0 - 0.5 * big
+    return flush(e * n + alpha * phi)
+
+
+@njit(cache=True)
+def tail_decay(x0, x1, h, g1, g2, g3, eps):
+    """int g dt over a step on which the bin moves linearly from x0 to x1 (h) inside one quadratic tail (f = 0).
+
+    Exact: the mean of u^2 along a straight path is (u0^2 + u0 u1 + u1^2)/3 (the sub-stepped two-point
+    Gauss rule gives the same, it is exact for quadratics).
+    """
+    if x1 < -eps:
+        u0, u1, gs = x0 + eps, x1 + eps, g2
+    else:
+        u0, u1, gs = x0 - 1.0 - eps, x1 - 1.0 - eps, g3
+    return h * gs * (1.0 + (u0 * u0 + u0 * u1 + u1 * u1) / 3.0)
+
+
+@njit(cache=True)
 def sweep(n_old, n_new, j0, j1, ja, jb, kb, dx, s0, s1, a0, a1, h, max_travel, f1, g1, g2, g3, eps):
     """Advance window bins j0..j1 (k = kb + j) over a step along x = xi + s, s0 -> s1, a0 -> a1; returns (M0, M1).
 
     Bins outside the occupied range ja..jb enter with n = 0 (they were never inside the support). The step
-    is split into equal sub-steps so that no bin travels more than max_travel (h) in one (D.3).
+    is split into equal sub-steps so that no bin travels more than max_travel (h) in one (D.3). Two kinds of
+    bins share work (same update, to rounding): a bin that stays on the plateau eps <= x <= 1 - eps of f
+    (f = f1, g = g1) takes the composed affine map of the sub-steps, common to all of them; a bin that
+    stays in one quadratic tail of g (f = 0) decays by exp(-int g dt) in closed form (tail_decay).
     """
     n_sub = max(1, int(math.ceil(abs(s1 - s0) / max_travel)))
     hs = h / n_sub
+    ds = s1 - s0
+    smin, smax = min(s0, s1), max(s0, s1)
+    # the plateau map n -> pe n + pc over the whole step
+    pe, pc = 1.0, 0.0
+    for i in range(n_sub):
+        th1 = (i + 0.5 - GAUSS) / n_sub
+        th2 = (i + 0.5 + GAUSS) / n_sub
+        aa = a0 + th1 * (a1 - a0)
+        ab = a0 + th2 * (a1 - a0)
+        ka = f1 + g1
+        big = hs * ka
+        alpha = 0.5 * hs * f1 * (aa + ab) + MAGNUS * hs * hs * ka * f1 * (ab - aa)
+        e = math.exp(-big)
+        phi = (1.0 - e) / big if big > 1e-12 else 1.0 - 0.5 * big
+        pe = e * pe
+        pc = e * pc + alpha * phi
     m0 = 0.0
     m1 = 0.0
     for j in range(j0, j1 + 1):
         xi = (kb + j) * dx
         n = n_old[j] if ja <= j <= jb else 0.0
-        for i in range(n_sub):
-            th1 = (i + 0.5 - GAUSS) / n_sub
-            th2 = (i + 0.5 + GAUSS) / n_sub
-            fa = rate_f(xi + s0 + th1 * (s1 - s0), f1, eps)
-            ka = fa + rate_g(xi + s0 + th1 * (s1 - s0), g1, g2, g3, eps)
-            fb = rate_f(xi + s0 + th2 * (s1 - s0), f1, eps)
-            kb_ = fb + rate_g(xi + s0 + th2 * (s1 - s0), g1, g2, g3, eps)
-            aa = a0 + th1 * (a1 - a0)
-            ab = a0 + th2 * (a1 - a0)
-            big = 0.5 * hs * (ka + kb_)
-            alpha = 0.5 * hs * (aa * fa + ab * fb) + MAGNUS * hs * hs * (ka * ab * fb - kb_ * aa * fa)
-            e = math.exp(-big)
-            phi = (1.0 - e) / big if big > 1e-12 else 1.0 - 0.5 * big
-            n = flush(e * n + alpha * phi)
+        xlo, xhi = xi + smin, xi + smax
+        if xhi < -eps or xlo > 1.0 + eps:
+            if n != 0.0:
+                n = flush(n * math.exp(-tail_decay(xi + s0, xi + s1, h, g1, g2, g3, eps)))
+        elif eps > 0.0 and xlo >= eps and xhi <= 1.0 - eps:
+            n = flush(pe * n + pc)
+        else:
+            for i in range(n_sub):
+                th1 = (i + 0.5 - GAUSS) / n_sub
+                th2 = (i + 0.5 + GAUSS) / n_sub
+                n = magnus_update(n, xi + s0 + th1 * ds, xi + s0 + th2 * ds, a0 + th1 * (a1 - a0),
+                                  a0 + th2 * (a1 - a0), hs, f1, g1, g2, g3, eps)
         n_new[j] = n
         m0 += n
         m1 += xi * n
