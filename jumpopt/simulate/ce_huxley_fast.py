@@ -13,7 +13,8 @@ numerics (docs/model.md §11.2):
   with k = f + g and a = q f_L at the two Gauss points; denormal-size n are flushed to 0;
 - the CE length is not an ODE state: F_CE = k_f (M1 + S(lce) M0) is linear in lce for given moments
   M0 = sum n, M1 = sum xi n, so force balance F_SE(L_MTC - lce) = F_CE(lce) + F_PE(lce) is one
-  monotone scalar equation (A.7, D.4), solved to round-off (Newton with bisection safeguard);
+  monotone, piecewise quadratic scalar equation (A.7, D.4), solved in closed form (Newton with bisection
+  safeguard where both springs are taut or the CE is force-free);
 - coupling to the skeleton integrator: within a step the moments evolve linearly with their kinetic
   rates at the step start, dM_j/dt = a F_j - L_j (F_j = sum xi^j f, L_j = sum xi^j (f + g) n), a at
   the mid-point; the bins are then advanced exactly by `advance` with the end length predicted from
@@ -77,8 +78,38 @@ def balance_residual(lce, lmtc, A, B, lse0, kse, lpe0, kpe):
 
 
 @njit(cache=True)
+def positive_root(a, b, c):
+    """The root u >= 0 of a u^2 + b u - c = 0 for a >= 0, b > 0 or a > 0, c >= 0, in the cancellation-free form."""
+    return 2.0 * c / (b + math.sqrt(b * b + 4.0 * a * c))
+
+
+@njit(cache=True)
+def solve_lce_closed(lmtc, A, B, lse0, kse, lpe0, kpe, guess, lse_prev):
+    """CE length (m) with F_SE = F_CE + F_PE, F_CE = A + B lce (A.7), in closed form (D.4).
+
+    The residual g = F_SE(lmtc - lce) - A - B lce - F_PE(lce) is piecewise quadratic and decreasing, with
+    breaks at L = lmtc - lse0 (SEE slack above) and lpe0 (PEE taut above): the sign of g at the breaks
+    picks the piece, whose root is the stable quadratic formula. Both springs taut (lpe0 < lce < L), B <= 0
+    or kse = 0 go to the bracketed Newton solve solve_lce, which also holds the force-free rule.
+    """
+    L = lmtc - lse0
+    if B <= 0.0 or kse <= 0.0:
+        return solve_lce(lmtc, A, B, lse0, kse, lpe0, kpe, guess, lse_prev)
+    b1, b2 = min(L, lpe0), max(L, lpe0)
+    g1, _ = balance_residual(b1, lmtc, A, B, lse0, kse, lpe0, kpe)
+    if g1 <= 0.0:                                 # SEE taut, PEE slack: kse u^2 + B u = A + B L, u = L - lce
+        return L - positive_root(kse, B, A + B * L)
+    g2, _ = balance_residual(b2, lmtc, A, B, lse0, kse, lpe0, kpe)
+    if g2 >= 0.0:                                 # SEE slack, PEE taut (or kpe = 0): kpe v^2 + B v = -(A + B lpe0)
+        return lpe0 + positive_root(kpe, B, -(A + B * lpe0))
+    if L <= lpe0:                                 # both slack: A + B lce = 0
+        return -A / B
+    return solve_lce(lmtc, A, B, lse0, kse, lpe0, kpe, guess, lse_prev)
+
+
+@njit(cache=True)
 def solve_lce(lmtc, A, B, lse0, kse, lpe0, kpe, guess, lse_prev):
-    """CE length (m) with F_SE = F_CE + F_PE, F_CE = A + B lce (A.7); force-free: keep the SEE length lse_prev."""
+    """CE length (m) with F_SE = F_CE + F_PE by bracketing and safeguarded Newton; force-free: keep lse_prev."""
     g, dg = balance_residual(guess, lmtc, A, B, lse0, kse, lpe0, kpe)
     if g == 0.0:
         return guess
@@ -156,7 +187,7 @@ def muscle_rhs(m, t, y, z, lmtc, vmtc, q, mp, cp, ip, dy, w):
     A, B = ce_force_coefficients(kf, sf, lce_opt, lce_init, m0, m1)
     lse0, kse = mp[m, P.MP_LSE0], mp[m, P.MP_KSE]
     lpe0, kpe = mp[m, P.MP_LPE0], (mp[m, P.MP_KPE] if ip[P.IP_PEE] == 1 else 0.0)
-    lce = solve_lce(lmtc, A, B, lse0, kse, lpe0, kpe, z[b + H_LCE], z[b + H_LSE])
+    lce = solve_lce_closed(lmtc, A, B, lse0, kse, lpe0, kpe, z[b + H_LCE], z[b + H_LSE])
     fse = spring_force(lmtc - lce, lse0, kse)
     fpe = spring_force(lce, lpe0, kpe)
     fce = A + B * lce
@@ -293,7 +324,7 @@ def muscle_advance(m, t0, t1, z, z_new, lmtc, q1, mp, cp, ip):
     a_mid = 0.5 * (a0 + q1 * fl0)
     A, B = ce_force_coefficients(kf, sf, lce_opt, lce_init, z[b + H_M0] + h * (a_mid * z[b + H_F0] - z[b + H_L0]),
                                  z[b + H_M1] + h * (a_mid * z[b + H_F1] - z[b + H_L1]))
-    lce1 = solve_lce(lmtc, A, B, lse0, kse, lpe0, kpe, lce0, z[b + H_LSE])
+    lce1 = solve_lce_closed(lmtc, A, B, lse0, kse, lpe0, kpe, lce0, z[b + H_LSE])
     j0 = j1 = 0
     for it in range(1 + int(cp[CP_NCORR])):
         s1 = sf * (lce1 - lce_init) / lce_opt
@@ -306,7 +337,7 @@ def muscle_advance(m, t0, t1, z, z_new, lmtc, q1, mp, cp, ip):
         m0, m1 = sweep(z[b + NH:b + NH + wcap], z_new[b + NH:b + NH + wcap], j0, j1, ja, jb, kb, dx, s0, s1,
                        a0, a1, h, cp[CP_TRAVEL], f1, g1, g2, g3, eps)
         A, B = ce_force_coefficients(kf, sf, lce_opt, lce_init, m0, m1)
-        lce1 = solve_lce(lmtc, A, B, lse0, kse, lpe0, kpe, lce1, z[b + H_LSE])
+        lce1 = solve_lce_closed(lmtc, A, B, lse0, kse, lpe0, kpe, lce1, z[b + H_LSE])
     s1 = sf * (lce1 - lce_init) / lce_opt
     a1 = q1 * force_length(lce1 / lce_opt, mp[m, P.MP_WIDTH], ip[P.IP_FL], mp[m, P.MP_FL_FLOOR])
     # rates at the end positions: the kinetic rates of the moments for the next step, and detachment
