@@ -54,6 +54,7 @@ __all__ = [
     "rate_f",
     "rate_g",
     "rates",
+    "rates_fused",
     "n_iso",
     "rates_vec",
     "n_iso_vec",
@@ -143,6 +144,27 @@ def rate_g(x, g1, g2, g3, eps):
 def rates(x, f1, g1, g2, g3, eps):
     """(f(x), g(x)) [s^-1] at bond length x [h]; see :func:`rate_f`, :func:`rate_g` (A.3)."""
     return rate_f(x, f1, eps), rate_g(x, g1, g2, g3, eps)
+
+
+@numba.njit(cache=True)
+def rates_fused(x, f1, g1, g2, g3, eps):
+    """(f(x), g(x)) [s^-1] as :func:`rates` with one cosine per blend (A.3): on [-eps, eps] the g blend's cosine
+    is minus the f blend's, on [1 - eps, 1 + eps] they are the same; equal to :func:`rates` to rounding."""
+    if eps <= 0.0:
+        return rate_f(x, f1, eps), rate_g(x, g1, g2, g3, eps)
+    if x < -eps:
+        d = x + eps
+        return 0.0, g2 * (1.0 + d * d)
+    if x < eps:
+        c = math.cos(math.pi * (x - eps) / (2.0 * eps))
+        return 0.5 * f1 * (1.0 + c), 0.5 * ((g2 + g1) - (g2 - g1) * c)
+    if x <= 1.0 - eps:
+        return f1, g1
+    if x < 1.0 + eps:
+        c = math.cos(math.pi * (x - 1.0 + eps) / (2.0 * eps))
+        return 0.5 * f1 * (1.0 + c), 0.5 * ((g3 + g1) - (g3 - g1) * c)
+    d = x - 1.0 - eps
+    return 0.0, g3 * (1.0 + d * d)
 
 
 @numba.njit(cache=True)

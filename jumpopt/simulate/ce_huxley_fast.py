@@ -30,7 +30,7 @@ from numba import njit
 
 from ..model import params as P
 from ..model.hill import force_length
-from ..model.huxley import HuxleyRates, n_iso_vec, rate_f, rate_g
+from ..model.huxley import HuxleyRates, n_iso_vec, rate_f, rate_g, rates_fused
 from ..model.tendon import spring_force, spring_stiffness
 from .body import active_state, compose_jump, muscle_geometry
 from .layout import (
@@ -229,10 +229,10 @@ def support_indices(shift, dx, eps, kb):
 @njit(cache=True)
 def magnus_update(n, xa, xb, aa, ab, hs, f1, g1, g2, g3, eps):
     """One bin over one sub-step: the two-point Magnus update with Gauss points at xa, xb (h), sources aa, ab (D.3)."""
-    fa = rate_f(xa, f1, eps)
-    ka = fa + rate_g(xa, g1, g2, g3, eps)
-    fb = rate_f(xb, f1, eps)
-    kb_ = fb + rate_g(xb, g1, g2, g3, eps)
+    fa, ga = rates_fused(xa, f1, g1, g2, g3, eps)
+    fb, gb = rates_fused(xb, f1, g1, g2, g3, eps)
+    ka = fa + ga
+    kb_ = fb + gb
     big = 0.5 * hs * (ka + kb_)
     alpha = 0.5 * hs * (aa * fa + ab * fb) + MAGNUS * hs * hs * (ka * ab * fb - kb_ * aa * fa)
     e = math.exp(-big)
@@ -342,19 +342,18 @@ def muscle_advance(m, t0, t1, z, z_new, lmtc, q1, mp, cp, ip):
     a1 = q1 * force_length(lce1 / lce_opt, mp[m, P.MP_WIDTH], ip[P.IP_FL], mp[m, P.MP_FL_FLOOR])
     # rates at the end positions: the kinetic rates of the moments for the next step, and detachment
     nmax = 0.0
-    sums = np.zeros(7)           # F0, F1, L0, L1, D, M0, M1
+    sf0 = sf1 = sl0 = sl1 = sd = sm0 = sm1 = 0.0
     for j in range(j0, j1 + 1):
         xi = (kb + j) * dx
         n = z_new[b + NH + j]
-        f = rate_f(xi + s1, f1, eps)
-        g = rate_g(xi + s1, g1, g2, g3, eps)
-        sums[0] += f
-        sums[1] += xi * f
-        sums[2] += (f + g) * n
-        sums[3] += xi * (f + g) * n
-        sums[4] += g * n
-        sums[5] += n
-        sums[6] += xi * n
+        f, g = rates_fused(xi + s1, f1, g1, g2, g3, eps)
+        sf0 += f
+        sf1 += xi * f
+        sl0 += (f + g) * n
+        sl1 += xi * (f + g) * n
+        sd += g * n
+        sm0 += n
+        sm1 += xi * n
         nmax = max(nmax, abs(n))
     # leaving bins: outside the support and negligible, from both ends of the window
     lo1, hi1 = support_indices(s1, dx, eps, kb)
@@ -366,8 +365,8 @@ def muscle_advance(m, t0, t1, z, z_new, lmtc, q1, mp, cp, ip):
         drop_n += n
         drop_xn += (xi + s1) * n
         drop_max = max(drop_max, abs(n) / nmax if nmax > 0 else 0.0)
-        sums[5] -= n
-        sums[6] -= xi * n
+        sm0 -= n
+        sm1 -= xi * n
         j0 += 1
     while j1 > hi1 and abs(z_new[b + NH + j1]) < thr:
         n = z_new[b + NH + j1]
@@ -375,8 +374,8 @@ def muscle_advance(m, t0, t1, z, z_new, lmtc, q1, mp, cp, ip):
         drop_n += n
         drop_xn += (xi + s1) * n
         drop_max = max(drop_max, abs(n) / nmax if nmax > 0 else 0.0)
-        sums[5] -= n
-        sums[6] -= xi * n
+        sm0 -= n
+        sm1 -= xi * n
         j1 -= 1
     width = j1 - j0 + 1
     margin = wcap // 8
@@ -393,11 +392,11 @@ def muscle_advance(m, t0, t1, z, z_new, lmtc, q1, mp, cp, ip):
     lse1 = lmtc - lce1
     z_new[b + H_KB], z_new[b + H_JA], z_new[b + H_JB] = kb, j0, j1
     z_new[b + H_LCE], z_new[b + H_LSE] = lce1, lse1
-    z_new[b + H_M0], z_new[b + H_M1] = sums[5], sums[6]
-    z_new[b + H_F0], z_new[b + H_F1], z_new[b + H_L0], z_new[b + H_L1] = sums[0], sums[1], sums[2], sums[3]
+    z_new[b + H_M0], z_new[b + H_M1] = sm0, sm1
+    z_new[b + H_F0], z_new[b + H_F1], z_new[b + H_L0], z_new[b + H_L1] = sf0, sf1, sl0, sl1
     z_new[b + H_A] = a1
-    z_new[b + H_D] = sums[4]
-    z_new[b + H_DETACH] = z[b + H_DETACH] + 0.5 * h * (z[b + H_D] + sums[4]) / cp[base + M_ISO]
+    z_new[b + H_D] = sd
+    z_new[b + H_DETACH] = z[b + H_DETACH] + 0.5 * h * (z[b + H_D] + sd) / cp[base + M_ISO]
     z_new[b + H_DROP_N], z_new[b + H_DROP_XN], z_new[b + H_DROP_MAX] = drop_n, drop_xn, drop_max
     z_new[b + H_WMAX] = max(z[b + H_WMAX], width)
     z_new[b + H_AMAX] = max(z[b + H_AMAX], a1)
