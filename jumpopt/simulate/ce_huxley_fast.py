@@ -255,6 +255,29 @@ def tail_decay(x0, x1, h, g1, g2, g3, eps):
 
 
 @njit(cache=True)
+def tail_factors(k, step, dx, s0, ds, h, g1, g2, g3, eps):
+    """exp(-E_k) for tail bin k (E = tail_decay), the ratio exp(E_k - E_(k+step)) and the ratio's own factor.
+
+    E is quadratic in k: E_(k+1) - E_k = h g (dx (u0 + u1) + dx^2) with u0, u1 of bin k, second difference
+    2 h g dx^2, so the next factors are products (step = -1 walks the left tail, +1 the right tail, both away
+    from the support, where E grows and the factors fall).
+    """
+    x0 = k * dx + s0
+    if x0 + max(ds, 0.0) < -eps:
+        u0, gs = x0 + eps, g2
+    else:
+        u0, gs = x0 - 1.0 - eps, g3
+    u1 = u0 + ds
+    fac = math.exp(-tail_decay(x0, x0 + ds, h, g1, g2, g3, eps))
+    c = h * gs * dx
+    if step > 0:
+        rat = math.exp(-c * (u0 + u1 + dx))
+    else:
+        rat = math.exp(c * (u0 + u1 - 3.0 * dx) + 2.0 * c * dx)
+    return fac, rat, math.exp(-2.0 * c * dx)
+
+
+@njit(cache=True)
 def sweep(n_old, n_new, j0, j1, ja, jb, kb, dx, s0, s1, a0, a1, h, max_travel, f1, g1, g2, g3, eps):
     """Advance window bins j0..j1 (k = kb + j) over a step along x = xi + s, s0 -> s1, a0 -> a1; returns (M0, M1).
 
@@ -282,16 +305,40 @@ def sweep(n_old, n_new, j0, j1, ja, jb, kb, dx, s0, s1, a0, a1, h, max_travel, f
         phi = (1.0 - e) / big if big > 1e-12 else 1.0 - 0.5 * big
         pe = e * pe
         pc = e * pc + alpha * phi
+    # the tails: contiguous runs j0..jl (x < -eps all step) and jr..j1 (x > 1 + eps all step), decayed by a
+    # recurrence on exp(-int g dt), which is quadratic in j (tail_factors)
+    jl = min(j1, int(math.ceil((-eps - smax) / dx)) - kb - 1)
+    while jl >= j0 and (kb + jl) * dx + smax >= -eps:
+        jl -= 1
+    jr = max(j0, int(math.floor((1.0 + eps - smin) / dx)) - kb + 1)
+    while jr <= j1 and (kb + jr) * dx + smin <= 1.0 + eps:
+        jr += 1
+    jr = max(jr, jl + 1)
     m0 = 0.0
     m1 = 0.0
-    for j in range(j0, j1 + 1):
+    if jl >= j0:
+        fac, rat, q = tail_factors(kb + jl, -1, dx, s0, ds, h, g1, g2, g3, eps)
+        for j in range(jl, j0 - 1, -1):
+            n = flush(n_old[j] * fac) if ja <= j <= jb else 0.0
+            fac *= rat
+            rat *= q
+            n_new[j] = n
+            m0 += n
+            m1 += (kb + j) * dx * n
+    if jr <= j1:
+        fac, rat, q = tail_factors(kb + jr, 1, dx, s0, ds, h, g1, g2, g3, eps)
+        for j in range(jr, j1 + 1):
+            n = flush(n_old[j] * fac) if ja <= j <= jb else 0.0
+            fac *= rat
+            rat *= q
+            n_new[j] = n
+            m0 += n
+            m1 += (kb + j) * dx * n
+    for j in range(max(j0, jl + 1), min(j1, jr - 1) + 1):
         xi = (kb + j) * dx
         n = n_old[j] if ja <= j <= jb else 0.0
         xlo, xhi = xi + smin, xi + smax
-        if xhi < -eps or xlo > 1.0 + eps:
-            if n != 0.0:
-                n = flush(n * math.exp(-tail_decay(xi + s0, xi + s1, h, g1, g2, g3, eps)))
-        elif eps > 0.0 and xlo >= eps and xhi <= 1.0 - eps:
+        if eps > 0.0 and xlo >= eps and xhi <= 1.0 - eps:
             n = flush(pe * n + pc)
         else:
             for i in range(n_sub):
