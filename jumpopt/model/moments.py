@@ -233,17 +233,23 @@ def loss_moments(q0, p, var, f1, g1, g2, g3, eps, tab, nq):
     l2 += kin * (p * p * m0 + 2.0 * p * sigma * m1 + var * m2)
     d += g1 * m0
     # the two blends: Gauss-Legendre with the tabulated w f, w g
-    if eps > 0.0:
+    if eps > 0.0:                                 # the density's factor 1/(sqrt(2 pi) sigma) once, after the sums
+        b0 = b1 = b2 = bg = 0.0
         for i in range(2 * nq):
             x = tab[i]
             z = (x - p) * inv
-            e = _INV_SQRT2PI * inv * math.exp(-0.5 * z * z)
+            e = math.exp(-0.5 * z * z)
             wg = tab[4 * nq + i] * e
             wk = tab[2 * nq + i] * e + wg
-            l0 += wk
-            l1 += wk * x
-            l2 += wk * x * x
-            d += wg
+            b0 += wk
+            b1 += wk * x
+            b2 += wk * x * x
+            bg += wg
+        c = _INV_SQRT2PI * inv
+        l0 += c * b0
+        l1 += c * b1
+        l2 += c * b2
+        d += c * bg
     return q0 * l0, q0 * l1, q0 * l2, q0 * d
 
 
@@ -280,14 +286,14 @@ def shape_rates(lq0, p, lvar, a, s0, s1, s2, f1, g1, g2, g3, eps, tab, nq):
         dp/dt          = r (S1 - p S0) - E[(x - p)(f + g)]                      (+ u: the convection only shifts p)
         d sigma^2/dt   = r int((x - p)^2 - sigma^2) f dx - E[((x - p)^2 - sigma^2)(f + g)]
 
-    Returns (d ln Q0/dt, dp/dt without u, d ln sigma^2/dt, K1 [h/s], int g n dx). The loss expectations use the
+    Returns (d ln Q0/dt, dp/dt without u, d ln sigma^2/dt, K1 [h/s], int g n dx, Q0). The loss expectations use the
     clamped shape (P_MIN..P_MAX, S2_MIN..S2_MAX) and are centred on it, so they stay bounded and never push p or
     sigma^2 further out; the source terms use the state itself and pull it back. Q0 > 0 and sigma^2 > 0 by
     construction.
     """
     lq = min(max(lq0, -300.0), 300.0)          # keeps every term finite for any finite state (never reached)
     q0 = math.exp(lq)
-    r = a * math.exp(-lq)
+    r = a / q0
     var = math.exp(min(max(lvar, -30.0), 30.0))
     p = min(max(p, -1e3), 1e3)
     pe = min(max(p, P_MIN), P_MAX)
@@ -300,7 +306,7 @@ def shape_rates(lq0, p, lvar, a, s0, s1, s2, f1, g1, g2, g3, eps, tab, nq):
     dp = r * (s1 - p * s0) - c1
     dlv = (r * src2 - c2) / var
     k1 = a * s1 - q0 * (e1 + (p - pe) * e0)
-    return dl0, dp, dlv, k1, q0 * eg
+    return dl0, dp, dlv, k1, q0 * eg, q0
 
 
 def shape_from_moments(q):
@@ -342,8 +348,8 @@ class DMRates:
 
     def shape_rates(self, z, a, u):
         """dz/dt of the shape state z = (ln Q0, p, ln sigma^2) at a and u [h/s] (what the kernel integrates)."""
-        dl0, dp, dlv, _, _ = shape_rates(float(z[0]), float(z[1]), float(z[2]), float(a), self.s[0], self.s[1],
-                                         self.s[2], self.f1, self.g1, self.g2, self.g3, self.eps, self.tab, self.nq)
+        dl0, dp, dlv, _, _, _ = shape_rates(float(z[0]), float(z[1]), float(z[2]), float(a), self.s[0], self.s[1],
+                                            self.s[2], self.f1, self.g1, self.g2, self.g3, self.eps, self.tab, self.nq)
         return np.array([dl0, dp + u, dlv])
 
 

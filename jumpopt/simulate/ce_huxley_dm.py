@@ -68,8 +68,7 @@ def muscle_rhs(m, t, y, z, lmtc, vmtc, q, mp, cp, ip, dy, w):
     lcerel = lce / lce_opt
     lq0, p, lvar = y[off + B_LQ0], y[off + B_P], y[off + B_LVAR]
     a = q * force_length(lcerel, mp[m, P.MP_WIDTH], ip[P.IP_FL], mp[m, P.MP_FL_FLOOR])
-    dlq0, dp, dlvar, k1, detach = shape_rates(lq0, p, lvar, a, s0, s1, s2, f1, g1, g2, g3, eps, tab, nq)
-    q0 = math.exp(min(max(lq0, -300.0), 300.0))     # as in shape_rates
+    dlq0, dp, dlvar, k1, detach, q0 = shape_rates(lq0, p, lvar, a, s0, s1, s2, f1, g1, g2, g3, eps, tab, nq)
     fce = kf * q0 * p
     fse, kse, fpe, kpe = mtc_springs(lmtc, lce, mp, ip, m)
     den = kf * (sf / lce_opt) * q0 + kse + kpe
