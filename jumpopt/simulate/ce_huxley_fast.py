@@ -13,7 +13,8 @@ numerics (docs/model.md §11.2):
   with k = f + g and a = q f_L at the two Gauss points; denormal-size n are flushed to 0;
 - the CE length is not an ODE state: F_CE = k_f (M1 + S(lce) M0) is linear in lce for given moments
   M0 = sum n, M1 = sum xi n, so force balance F_SE(L_MTC - lce) = F_CE(lce) + F_PE(lce) is one
-  monotone scalar equation (A.7, D.4), solved to round-off (Newton with bisection safeguard);
+  monotone, piecewise quadratic scalar equation (A.7, D.4), solved in closed form (Newton with bisection
+  safeguard where both springs are taut or the CE is force-free);
 - coupling to the skeleton integrator: within a step the moments evolve linearly with their kinetic
   rates at the step start, dM_j/dt = a F_j - L_j (F_j = sum xi^j f, L_j = sum xi^j (f + g) n), a at
   the mid-point; the bins are then advanced exactly by `advance` with the end length predicted from
@@ -29,7 +30,7 @@ from numba import njit
 
 from ..model import params as P
 from ..model.hill import force_length
-from ..model.huxley import HuxleyRates, n_iso_vec, rate_f, rate_g
+from ..model.huxley import HuxleyRates, n_iso_vec, rate_f, rate_g, rates_fused
 from ..model.tendon import spring_force, spring_stiffness
 from .body import active_state, compose_jump, muscle_geometry
 from .layout import (
@@ -77,8 +78,38 @@ def balance_residual(lce, lmtc, A, B, lse0, kse, lpe0, kpe):
 
 
 @njit(cache=True)
+def positive_root(a, b, c):
+    """The root u >= 0 of a u^2 + b u - c = 0 for a >= 0, b > 0 or a > 0, c >= 0, in the cancellation-free form."""
+    return 2.0 * c / (b + math.sqrt(b * b + 4.0 * a * c))
+
+
+@njit(cache=True)
+def solve_lce_closed(lmtc, A, B, lse0, kse, lpe0, kpe, guess, lse_prev):
+    """CE length (m) with F_SE = F_CE + F_PE, F_CE = A + B lce (A.7), in closed form (D.4).
+
+    The residual g = F_SE(lmtc - lce) - A - B lce - F_PE(lce) is piecewise quadratic and decreasing, with
+    breaks at L = lmtc - lse0 (SEE slack above) and lpe0 (PEE taut above): the sign of g at the breaks
+    picks the piece, whose root is the stable quadratic formula. Both springs taut (lpe0 < lce < L), B <= 0
+    or kse = 0 go to the bracketed Newton solve solve_lce, which also holds the force-free rule.
+    """
+    L = lmtc - lse0
+    if B <= 0.0 or kse <= 0.0:
+        return solve_lce(lmtc, A, B, lse0, kse, lpe0, kpe, guess, lse_prev)
+    b1, b2 = min(L, lpe0), max(L, lpe0)
+    g1, _ = balance_residual(b1, lmtc, A, B, lse0, kse, lpe0, kpe)
+    if g1 <= 0.0:                                 # SEE taut, PEE slack: kse u^2 + B u = A + B L, u = L - lce
+        return L - positive_root(kse, B, A + B * L)
+    g2, _ = balance_residual(b2, lmtc, A, B, lse0, kse, lpe0, kpe)
+    if g2 >= 0.0:                                 # SEE slack, PEE taut (or kpe = 0): kpe v^2 + B v = -(A + B lpe0)
+        return lpe0 + positive_root(kpe, B, -(A + B * lpe0))
+    if L <= lpe0:                                 # both slack: A + B lce = 0
+        return -A / B
+    return solve_lce(lmtc, A, B, lse0, kse, lpe0, kpe, guess, lse_prev)
+
+
+@njit(cache=True)
 def solve_lce(lmtc, A, B, lse0, kse, lpe0, kpe, guess, lse_prev):
-    """CE length (m) with F_SE = F_CE + F_PE, F_CE = A + B lce (A.7); force-free: keep the SEE length lse_prev."""
+    """CE length (m) with F_SE = F_CE + F_PE by bracketing and safeguarded Newton; force-free: keep lse_prev."""
     g, dg = balance_residual(guess, lmtc, A, B, lse0, kse, lpe0, kpe)
     if g == 0.0:
         return guess
@@ -156,7 +187,7 @@ def muscle_rhs(m, t, y, z, lmtc, vmtc, q, mp, cp, ip, dy, w):
     A, B = ce_force_coefficients(kf, sf, lce_opt, lce_init, m0, m1)
     lse0, kse = mp[m, P.MP_LSE0], mp[m, P.MP_KSE]
     lpe0, kpe = mp[m, P.MP_LPE0], (mp[m, P.MP_KPE] if ip[P.IP_PEE] == 1 else 0.0)
-    lce = solve_lce(lmtc, A, B, lse0, kse, lpe0, kpe, z[b + H_LCE], z[b + H_LSE])
+    lce = solve_lce_closed(lmtc, A, B, lse0, kse, lpe0, kpe, z[b + H_LCE], z[b + H_LSE])
     fse = spring_force(lmtc - lce, lse0, kse)
     fpe = spring_force(lce, lpe0, kpe)
     fce = A + B * lce
@@ -196,33 +227,125 @@ def support_indices(shift, dx, eps, kb):
 
 
 @njit(cache=True)
+def magnus_update(n, xa, xb, aa, ab, hs, f1, g1, g2, g3, eps):
+    """One bin over one sub-step: the two-point Magnus update with Gauss points at xa, xb (h), sources aa, ab (D.3)."""
+    fa, ga = rates_fused(xa, f1, g1, g2, g3, eps)
+    fb, gb = rates_fused(xb, f1, g1, g2, g3, eps)
+    ka = fa + ga
+    kb_ = fb + gb
+    big = 0.5 * hs * (ka + kb_)
+    alpha = 0.5 * hs * (aa * fa + ab * fb) + MAGNUS * hs * hs * (ka * ab * fb - kb_ * aa * fa)
+    e = math.exp(-big)
+    phi = (1.0 - e) / big if big > 1e-12 else 1.0 - 0.5 * big
+    return flush(e * n + alpha * phi)
+
+
+@njit(cache=True)
+def tail_decay(x0, x1, h, g1, g2, g3, eps):
+    """int g dt over a step on which the bin moves linearly from x0 to x1 (h) inside one quadratic tail (f = 0).
+
+    Exact: the mean of u^2 along a straight path is (u0^2 + u0 u1 + u1^2)/3 (the sub-stepped two-point
+    Gauss rule gives the same, it is exact for quadratics).
+    """
+    if x1 < -eps:
+        u0, u1, gs = x0 + eps, x1 + eps, g2
+    else:
+        u0, u1, gs = x0 - 1.0 - eps, x1 - 1.0 - eps, g3
+    return h * gs * (1.0 + (u0 * u0 + u0 * u1 + u1 * u1) / 3.0)
+
+
+@njit(cache=True)
+def tail_factors(k, step, dx, s0, ds, h, g1, g2, g3, eps):
+    """exp(-E_k) for tail bin k (E = tail_decay), the ratio exp(E_k - E_(k+step)) and the ratio's own factor.
+
+    E is quadratic in k: E_(k+1) - E_k = h g (dx (u0 + u1) + dx^2) with u0, u1 of bin k, second difference
+    2 h g dx^2, so the next factors are products (step = -1 walks the left tail, +1 the right tail, both away
+    from the support, where E grows and the factors fall).
+    """
+    x0 = k * dx + s0
+    if x0 + max(ds, 0.0) < -eps:
+        u0, gs = x0 + eps, g2
+    else:
+        u0, gs = x0 - 1.0 - eps, g3
+    u1 = u0 + ds
+    fac = math.exp(-tail_decay(x0, x0 + ds, h, g1, g2, g3, eps))
+    c = h * gs * dx
+    if step > 0:
+        rat = math.exp(-c * (u0 + u1 + dx))
+    else:
+        rat = math.exp(c * (u0 + u1 - 3.0 * dx) + 2.0 * c * dx)
+    return fac, rat, math.exp(-2.0 * c * dx)
+
+
+@njit(cache=True)
 def sweep(n_old, n_new, j0, j1, ja, jb, kb, dx, s0, s1, a0, a1, h, max_travel, f1, g1, g2, g3, eps):
     """Advance window bins j0..j1 (k = kb + j) over a step along x = xi + s, s0 -> s1, a0 -> a1; returns (M0, M1).
 
     Bins outside the occupied range ja..jb enter with n = 0 (they were never inside the support). The step
-    is split into equal sub-steps so that no bin travels more than max_travel (h) in one (D.3).
+    is split into equal sub-steps so that no bin travels more than max_travel (h) in one (D.3). Two kinds of
+    bins share work (same update, to rounding): a bin that stays on the plateau eps <= x <= 1 - eps of f
+    (f = f1, g = g1) takes the composed affine map of the sub-steps, common to all of them; a bin that
+    stays in one quadratic tail of g (f = 0) decays by exp(-int g dt) in closed form (tail_decay).
     """
     n_sub = max(1, int(math.ceil(abs(s1 - s0) / max_travel)))
     hs = h / n_sub
+    ds = s1 - s0
+    smin, smax = min(s0, s1), max(s0, s1)
+    # the plateau map n -> pe n + pc over the whole step
+    pe, pc = 1.0, 0.0
+    for i in range(n_sub):
+        th1 = (i + 0.5 - GAUSS) / n_sub
+        th2 = (i + 0.5 + GAUSS) / n_sub
+        aa = a0 + th1 * (a1 - a0)
+        ab = a0 + th2 * (a1 - a0)
+        ka = f1 + g1
+        big = hs * ka
+        alpha = 0.5 * hs * f1 * (aa + ab) + MAGNUS * hs * hs * ka * f1 * (ab - aa)
+        e = math.exp(-big)
+        phi = (1.0 - e) / big if big > 1e-12 else 1.0 - 0.5 * big
+        pe = e * pe
+        pc = e * pc + alpha * phi
+    # the tails: contiguous runs j0..jl (x < -eps all step) and jr..j1 (x > 1 + eps all step), decayed by a
+    # recurrence on exp(-int g dt), which is quadratic in j (tail_factors)
+    jl = min(j1, int(math.ceil((-eps - smax) / dx)) - kb - 1)
+    while jl >= j0 and (kb + jl) * dx + smax >= -eps:
+        jl -= 1
+    jr = max(j0, int(math.floor((1.0 + eps - smin) / dx)) - kb + 1)
+    while jr <= j1 and (kb + jr) * dx + smin <= 1.0 + eps:
+        jr += 1
+    jr = max(jr, jl + 1)
     m0 = 0.0
     m1 = 0.0
-    for j in range(j0, j1 + 1):
+    if jl >= j0:
+        fac, rat, q = tail_factors(kb + jl, -1, dx, s0, ds, h, g1, g2, g3, eps)
+        for j in range(jl, j0 - 1, -1):
+            n = flush(n_old[j] * fac) if ja <= j <= jb else 0.0
+            fac *= rat
+            rat *= q
+            n_new[j] = n
+            m0 += n
+            m1 += (kb + j) * dx * n
+    if jr <= j1:
+        fac, rat, q = tail_factors(kb + jr, 1, dx, s0, ds, h, g1, g2, g3, eps)
+        for j in range(jr, j1 + 1):
+            n = flush(n_old[j] * fac) if ja <= j <= jb else 0.0
+            fac *= rat
+            rat *= q
+            n_new[j] = n
+            m0 += n
+            m1 += (kb + j) * dx * n
+    for j in range(max(j0, jl + 1), min(j1, jr - 1) + 1):
         xi = (kb + j) * dx
         n = n_old[j] if ja <= j <= jb else 0.0
-        for i in range(n_sub):
-            th1 = (i + 0.5 - GAUSS) / n_sub
-            th2 = (i + 0.5 + GAUSS) / n_sub
-            fa = rate_f(xi + s0 + th1 * (s1 - s0), f1, eps)
-            ka = fa + rate_g(xi + s0 + th1 * (s1 - s0), g1, g2, g3, eps)
-            fb = rate_f(xi + s0 + th2 * (s1 - s0), f1, eps)
-            kb_ = fb + rate_g(xi + s0 + th2 * (s1 - s0), g1, g2, g3, eps)
-            aa = a0 + th1 * (a1 - a0)
-            ab = a0 + th2 * (a1 - a0)
-            big = 0.5 * hs * (ka + kb_)
-            alpha = 0.5 * hs * (aa * fa + ab * fb) + MAGNUS * hs * hs * (ka * ab * fb - kb_ * aa * fa)
-            e = math.exp(-big)
-            phi = (1.0 - e) / big if big > 1e-12 else 1.0 - 0.5 * big
-            n = flush(e * n + alpha * phi)
+        xlo, xhi = xi + smin, xi + smax
+        if eps > 0.0 and xlo >= eps and xhi <= 1.0 - eps:
+            n = flush(pe * n + pc)
+        else:
+            for i in range(n_sub):
+                th1 = (i + 0.5 - GAUSS) / n_sub
+                th2 = (i + 0.5 + GAUSS) / n_sub
+                n = magnus_update(n, xi + s0 + th1 * ds, xi + s0 + th2 * ds, a0 + th1 * (a1 - a0),
+                                  a0 + th2 * (a1 - a0), hs, f1, g1, g2, g3, eps)
         n_new[j] = n
         m0 += n
         m1 += xi * n
@@ -248,7 +371,7 @@ def muscle_advance(m, t0, t1, z, z_new, lmtc, q1, mp, cp, ip):
     a_mid = 0.5 * (a0 + q1 * fl0)
     A, B = ce_force_coefficients(kf, sf, lce_opt, lce_init, z[b + H_M0] + h * (a_mid * z[b + H_F0] - z[b + H_L0]),
                                  z[b + H_M1] + h * (a_mid * z[b + H_F1] - z[b + H_L1]))
-    lce1 = solve_lce(lmtc, A, B, lse0, kse, lpe0, kpe, lce0, z[b + H_LSE])
+    lce1 = solve_lce_closed(lmtc, A, B, lse0, kse, lpe0, kpe, lce0, z[b + H_LSE])
     j0 = j1 = 0
     for it in range(1 + int(cp[CP_NCORR])):
         s1 = sf * (lce1 - lce_init) / lce_opt
@@ -261,24 +384,23 @@ def muscle_advance(m, t0, t1, z, z_new, lmtc, q1, mp, cp, ip):
         m0, m1 = sweep(z[b + NH:b + NH + wcap], z_new[b + NH:b + NH + wcap], j0, j1, ja, jb, kb, dx, s0, s1,
                        a0, a1, h, cp[CP_TRAVEL], f1, g1, g2, g3, eps)
         A, B = ce_force_coefficients(kf, sf, lce_opt, lce_init, m0, m1)
-        lce1 = solve_lce(lmtc, A, B, lse0, kse, lpe0, kpe, lce1, z[b + H_LSE])
+        lce1 = solve_lce_closed(lmtc, A, B, lse0, kse, lpe0, kpe, lce1, z[b + H_LSE])
     s1 = sf * (lce1 - lce_init) / lce_opt
     a1 = q1 * force_length(lce1 / lce_opt, mp[m, P.MP_WIDTH], ip[P.IP_FL], mp[m, P.MP_FL_FLOOR])
     # rates at the end positions: the kinetic rates of the moments for the next step, and detachment
     nmax = 0.0
-    sums = np.zeros(7)           # F0, F1, L0, L1, D, M0, M1
+    sf0 = sf1 = sl0 = sl1 = sd = sm0 = sm1 = 0.0
     for j in range(j0, j1 + 1):
         xi = (kb + j) * dx
         n = z_new[b + NH + j]
-        f = rate_f(xi + s1, f1, eps)
-        g = rate_g(xi + s1, g1, g2, g3, eps)
-        sums[0] += f
-        sums[1] += xi * f
-        sums[2] += (f + g) * n
-        sums[3] += xi * (f + g) * n
-        sums[4] += g * n
-        sums[5] += n
-        sums[6] += xi * n
+        f, g = rates_fused(xi + s1, f1, g1, g2, g3, eps)
+        sf0 += f
+        sf1 += xi * f
+        sl0 += (f + g) * n
+        sl1 += xi * (f + g) * n
+        sd += g * n
+        sm0 += n
+        sm1 += xi * n
         nmax = max(nmax, abs(n))
     # leaving bins: outside the support and negligible, from both ends of the window
     lo1, hi1 = support_indices(s1, dx, eps, kb)
@@ -290,8 +412,8 @@ def muscle_advance(m, t0, t1, z, z_new, lmtc, q1, mp, cp, ip):
         drop_n += n
         drop_xn += (xi + s1) * n
         drop_max = max(drop_max, abs(n) / nmax if nmax > 0 else 0.0)
-        sums[5] -= n
-        sums[6] -= xi * n
+        sm0 -= n
+        sm1 -= xi * n
         j0 += 1
     while j1 > hi1 and abs(z_new[b + NH + j1]) < thr:
         n = z_new[b + NH + j1]
@@ -299,8 +421,8 @@ def muscle_advance(m, t0, t1, z, z_new, lmtc, q1, mp, cp, ip):
         drop_n += n
         drop_xn += (xi + s1) * n
         drop_max = max(drop_max, abs(n) / nmax if nmax > 0 else 0.0)
-        sums[5] -= n
-        sums[6] -= xi * n
+        sm0 -= n
+        sm1 -= xi * n
         j1 -= 1
     width = j1 - j0 + 1
     margin = wcap // 8
@@ -317,11 +439,11 @@ def muscle_advance(m, t0, t1, z, z_new, lmtc, q1, mp, cp, ip):
     lse1 = lmtc - lce1
     z_new[b + H_KB], z_new[b + H_JA], z_new[b + H_JB] = kb, j0, j1
     z_new[b + H_LCE], z_new[b + H_LSE] = lce1, lse1
-    z_new[b + H_M0], z_new[b + H_M1] = sums[5], sums[6]
-    z_new[b + H_F0], z_new[b + H_F1], z_new[b + H_L0], z_new[b + H_L1] = sums[0], sums[1], sums[2], sums[3]
+    z_new[b + H_M0], z_new[b + H_M1] = sm0, sm1
+    z_new[b + H_F0], z_new[b + H_F1], z_new[b + H_L0], z_new[b + H_L1] = sf0, sf1, sl0, sl1
     z_new[b + H_A] = a1
-    z_new[b + H_D] = sums[4]
-    z_new[b + H_DETACH] = z[b + H_DETACH] + 0.5 * h * (z[b + H_D] + sums[4]) / cp[base + M_ISO]
+    z_new[b + H_D] = sd
+    z_new[b + H_DETACH] = z[b + H_DETACH] + 0.5 * h * (z[b + H_D] + sd) / cp[base + M_ISO]
     z_new[b + H_DROP_N], z_new[b + H_DROP_XN], z_new[b + H_DROP_MAX] = drop_n, drop_xn, drop_max
     z_new[b + H_WMAX] = max(z[b + H_WMAX], width)
     z_new[b + H_AMAX] = max(z[b + H_AMAX], a1)
