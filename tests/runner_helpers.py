@@ -146,3 +146,18 @@ class Slow:
 
 
 _CALLS = 0
+
+
+def execute_notebook(path: Path) -> tuple[str, int]:
+    """Run a notebook stored without outputs (skipped without nbclient): its printed text and its number of PNGs."""
+    import pytest
+    nbformat = pytest.importorskip("nbformat")
+    nbclient = pytest.importorskip("nbclient")
+    nb = nbformat.read(path, as_version=4)
+    assert all(not c.get("outputs") for c in nb.cells if c.cell_type == "code")    # stored without outputs
+    nbclient.NotebookClient(nb, timeout=300, kernel_name="python3",
+                            resources={"metadata": {"path": str(path.parent)}}).execute()
+    outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs]
+    assert not [o for o in outputs if o.output_type == "error"]
+    text = "".join(o.get("text", "") for o in outputs if o.output_type == "stream")
+    return text, sum(1 for o in outputs if "image/png" in o.get("data", {}))

@@ -9,6 +9,8 @@ from jumpopt.cli import main
 from jumpopt.config import MUSCLES
 from jumpopt.simulate import Simulator
 
+from runner_helpers import execute_notebook
+
 TINY = ["--seeds", "2", "--max-evaluations", "300", "--gap-evaluations", "10", "--executor", "serial", "--no-progress"]
 NOTEBOOK = Path(__file__).resolve().parents[1] / "notebooks" / "paper.ipynb"
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
@@ -114,16 +116,8 @@ def test_bad_input_is_one_line_exit_2(tiny, tmp_path, capsys):
 
 def test_paper_notebook_executes(tiny, monkeypatch):
     """notebooks/paper.ipynb renders the study's table and its seven figures."""
-    nbformat = pytest.importorskip("nbformat")
-    nbclient = pytest.importorskip("nbclient")
     monkeypatch.setenv("JUMPOPT_STUDY", str(tiny))
-    nb = nbformat.read(NOTEBOOK, as_version=4)
-    assert all(not c.get("outputs") for c in nb.cells if c.cell_type == "code")    # stored without outputs
-    nbclient.NotebookClient(nb, timeout=300, kernel_name="python3",
-                            resources={"metadata": {"path": str(NOTEBOOK.parent)}}).execute()
-    outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs]
-    assert not [o for o in outputs if o.output_type == "error"]
-    text = "".join(o.get("text", "") for o in outputs if o.output_type == "stream")
+    text, images = execute_notebook(NOTEBOOK)
     hill = reproduce.load_runs(tiny).query("model == 'hill'")["height"].max()
     assert f"optimal height (m) {hill:.6f}" in " ".join(text.split())
-    assert sum("image/png" in o.get("data", {}) for o in outputs) == 7
+    assert images == 7
