@@ -10,23 +10,24 @@ from numba import njit
 
 from jumpopt.config import load_config
 from jumpopt.simulate import Simulator, ce_hill
+from jumpopt.simulate.body import N_WS
 from jumpopt.simulate.layout import NW
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 @njit
-def loop(rhs, n, y, z, stim, sp, mp, cp, ip, dy, w):
+def loop(rhs, n, y, z, stim, sp, mp, cp, ip, dy, w, ws):
     """n rhs calls at a slowly moving state."""
     for _ in range(n):
         y[0] += 1e-12
-        rhs(0.0, y, z, stim, sp, mp, cp, ip, dy, w)
+        rhs(0.0, y, z, stim, sp, mp, cp, ip, dy, w, ws)
 
 
 def main() -> None:
     s = Simulator(load_config(ROOT / "configs" / "hill.toml"))
     y = s.y0.copy()
-    args = (y, s.setup.z, s.init.stim0.copy(), s.arrays.sp, s.mp, s.setup.cp, s.arrays.ip, np.zeros_like(y), np.zeros(NW))
+    args = (y, s.setup.z, s.init.stim0.copy(), s.arrays.sp, s.mp, s.setup.cp, s.arrays.ip, np.zeros_like(y), np.zeros(NW), np.zeros(N_WS))
     loop(ce_hill.rhs, 10, *args)
     best = np.inf
     for _ in range(7):

@@ -43,9 +43,9 @@ def rigid_muscle(m, t, y, z, lmtc, vmtc, q, mp, cp, ip, dy, w):
 
 
 @njit(RHS_SIG, cache=True)
-def rigid_rhs(t, y, z, stim, sp, mp, cp, ip, dy, w):
+def rigid_rhs(t, y, z, stim, sp, mp, cp, ip, dy, w, ws):
     """A CE of fixed length, composed by the shared jump composition (docs/model.md §10)."""
-    compose_jump(rigid_lcerel, rigid_muscle, t, y, z, stim, sp, mp, cp, ip, dy, w)
+    compose_jump(rigid_lcerel, rigid_muscle, t, y, z, stim, sp, mp, cp, ip, dy, w, ws)
 
 
 @njit(ADVANCE_SIG, cache=True)
@@ -65,9 +65,9 @@ def rigid():
 
 
 @njit(RHS_SIG, cache=True)
-def filtered_rhs(t, y, z, stim, sp, mp, cp, ip, dy, w):
+def filtered_rhs(t, y, z, stim, sp, mp, cp, ip, dy, w, ws):
     """The Hill rhs; z (frozen over the step) is reported in w[W_EXTRA + m]."""
-    ce_hill.rhs(t, y, z, stim, sp, mp, cp, ip, dy, w)
+    ce_hill.rhs(t, y, z, stim, sp, mp, cp, ip, dy, w, ws)
     for m in range(6):
         w[W_EXTRA + m] = z[m]
 

@@ -2,6 +2,7 @@
 import numpy as np
 import pytest
 
+from jumpopt.simulate.body import N_WS
 from jumpopt.config import with_overrides
 from jumpopt.equilibrium import equilibrium_state, required_moments
 from jumpopt.model import params as P
@@ -83,7 +84,7 @@ def rates_at_start(config):
     dy = np.zeros_like(sim.y0)
     w = np.zeros(L.NW)
     sim.ce.rhs(0.0, sim.y0, sim.setup.z, sim.init.stim0.copy(), sim.arrays.sp, sim.mp, sim.setup.cp,
-               sim.arrays.ip, dy, w)
+               sim.arrays.ip, dy, w, np.zeros(N_WS))
     return sim, dy, w
 
 

@@ -6,6 +6,7 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 import pytest
 
+from jumpopt.simulate.body import N_WS
 from jumpopt.config import MUSCLES, with_overrides
 from jumpopt.crossbridge import constant_velocity_force, steady_fv
 from jumpopt.model.hill import force_length
@@ -36,7 +37,7 @@ def test_isometric_force_is_q_fl_fmax(huxley_config):
         setup = ce_huxley.setup(huxley_config, sim.arrays, init)
         y = np.concatenate([sim.y0[:L.N_SHARED], setup.y_ce])
         dy, w = np.zeros_like(y), np.zeros(L.NW)
-        ce_huxley.rhs(0.0, y, setup.z, sim.init.stim0.copy(), sim.arrays.sp, sim.mp, setup.cp, sim.arrays.ip, dy, w)
+        ce_huxley.rhs(0.0, y, setup.z, sim.init.stim0.copy(), sim.arrays.sp, sim.mp, setup.cp, sim.arrays.ip, dy, w, np.zeros(N_WS))
         fl = force_length(lcerel, 0.56, 0, 1e-6)
         np.testing.assert_allclose(L.W.get(w, "fce"), q * fl * FMAX, rtol=1e-13)
 

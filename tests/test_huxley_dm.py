@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 from scipy.integrate import quad, solve_ivp
 
+from jumpopt.simulate.body import N_WS
 from jumpopt.config import MUSCLES, with_overrides
 from jumpopt.crossbridge import steady_fv
 from jumpopt.errors import ConfigError
@@ -163,7 +164,7 @@ def test_isometric_force_is_q_fl_fmax(dm_config, dm_sim):
         L.Y.put(y, "gamma", lemaire_gamma_from_q(q, 0.35, 2.0))     # rhs recomputes q from gamma
         dy, w = np.zeros_like(y), np.zeros(L.NW)
         ce_huxley_dm.rhs(0.0, y, setup.z, sim.init.stim0.copy(), sim.arrays.sp, sim.mp, setup.cp, sim.arrays.ip,
-                         dy, w)
+                         dy, w, np.zeros(N_WS))
         fl = force_length(lcerel, 0.56, 0, 1e-6)
         np.testing.assert_allclose(L.W.get(w, "q"), q, rtol=1e-13)
         np.testing.assert_allclose(L.W.get(w, "fce"), q * fl * FMAX, rtol=1e-13)

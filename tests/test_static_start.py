@@ -6,6 +6,7 @@ import sys
 import numpy as np
 import pytest
 
+from jumpopt.simulate.body import N_WS
 from jumpopt.config import P1, load_config, with_overrides
 from jumpopt.simulate import Simulator, layout as L
 
@@ -26,7 +27,7 @@ def start_rates(sim: Simulator):
     """dy/dt and the outputs w at t = 0 with the resting stimulation."""
     y = sim.y0.copy()
     dy, w = np.zeros_like(y), np.zeros(L.NW)
-    sim.ce.rhs(0.0, y, sim.setup.z, sim.init.stim0.copy(), sim.arrays.sp, sim.mp, sim.setup.cp, sim.arrays.ip, dy, w)
+    sim.ce.rhs(0.0, y, sim.setup.z, sim.init.stim0.copy(), sim.arrays.sp, sim.mp, sim.setup.cp, sim.arrays.ip, dy, w, np.zeros(N_WS))
     return dy, w
 
 

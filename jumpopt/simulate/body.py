@@ -170,13 +170,12 @@ def mtc_kinematics_ws(y, mp, ws):
 
 
 @njit(inline="always")
-def compose_jump(muscle_lcerel, muscle_rhs, t, y, z, stim, sp, mp, cp, ip, dy, w):
+def compose_jump(muscle_lcerel, muscle_rhs, t, y, z, stim, sp, mp, cp, ip, dy, w, ws):
     """The jump's rhs from a CE's per-muscle functions: geometry, lcerel, q, each muscle, activation, skeleton.
 
     Everything goes through one flat scratch vector indexed by offsets (no array views: each view would cost a
     reference count pair per call).
     """
-    ws = np.empty(N_WS)
     mtc_kinematics_ws(y, mp, ws)
     for m in range(NM):
         ws[WS_LCEREL + m] = muscle_lcerel(m, y, z, mp, cp)

@@ -12,7 +12,7 @@ from ..model import params as P
 from ..model.hill import force_length, hill_velocity
 from ..model.tendon import spring_force
 from .body import compose_jump
-from .layout import ADVANCE_SIG, RHS_SIG, W_FCE, W_FPE, W_FSE, W_LCEREL, W_VCEREL, Y_CE, Y_WORK
+from .layout import ADVANCE_SIG, NO_REFCOUNT, RHS_SIG, W_FCE, W_FPE, W_FSE, W_LCEREL, W_VCEREL, Y_CE, Y_WORK
 
 N_STATES = 6            # lcerel per muscle
 N_Z = 0
@@ -46,10 +46,10 @@ def muscle_rhs(m, t, y, z, lmtc, vmtc, q, mp, cp, ip, dy, w):
     return fse
 
 
-@njit(RHS_SIG, cache=True)
-def rhs(t, y, z, stim, sp, mp, cp, ip, dy, w):
+@njit(RHS_SIG, cache=True, **NO_REFCOUNT)
+def rhs(t, y, z, stim, sp, mp, cp, ip, dy, w, ws):
     """The jump: skeleton, gamma, CE work and lcerel, composed from the per-muscle functions."""
-    compose_jump(muscle_lcerel, muscle_rhs, t, y, z, stim, sp, mp, cp, ip, dy, w)
+    compose_jump(muscle_lcerel, muscle_rhs, t, y, z, stim, sp, mp, cp, ip, dy, w, ws)
 
 
 @njit(ADVANCE_SIG, cache=True)

@@ -35,6 +35,7 @@ from .layout import (
     ADVANCE_SIG,
     N_SHARED,
     NM,
+    NO_REFCOUNT,
     RHS_SIG,
     ST_DIVERGED,
     ST_GRID_EXHAUSTED,
@@ -120,10 +121,10 @@ def muscle_rhs(m, t, y, z, lmtc, vmtc, q, mp, cp, ip, dy, w):
     return fse
 
 
-@njit(RHS_SIG, cache=True)
-def rhs(t, y, z, stim, sp, mp, cp, ip, dy, w):
+@njit(RHS_SIG, cache=True, **NO_REFCOUNT)
+def rhs(t, y, z, stim, sp, mp, cp, ip, dy, w, ws):
     """The jump: skeleton, gamma, CE work and per muscle lce, detachment, bins, from the per-muscle functions."""
-    compose_jump(muscle_lcerel, muscle_rhs, t, y, z, stim, sp, mp, cp, ip, dy, w)
+    compose_jump(muscle_lcerel, muscle_rhs, t, y, z, stim, sp, mp, cp, ip, dy, w, ws)
 
 
 @njit(cache=True)

@@ -34,7 +34,7 @@ from ..model import params as P
 from ..model.hill import force_length
 from ..model.moments import DMRates, moments_from_shape, shape_rates, steady_shape, true_iso_moments
 from .body import compose_jump, mtc_springs
-from .layout import ADVANCE_SIG, N_SHARED, RHS_SIG, W_EXTRA, W_FCE, W_FPE, W_FSE, W_LCEREL, W_VCEREL, Y_WORK
+from .layout import ADVANCE_SIG, N_SHARED, NO_REFCOUNT, RHS_SIG, W_EXTRA, W_FCE, W_FPE, W_FSE, W_LCEREL, W_VCEREL, Y_WORK
 from .registry import CESetup
 
 # cp layout: rates, source moments, quadrature size, per-muscle blocks, then the blend table (6 nq values)
@@ -91,10 +91,10 @@ def muscle_rhs(m, t, y, z, lmtc, vmtc, q, mp, cp, ip, dy, w):
     return fse
 
 
-@njit(RHS_SIG, cache=True)
-def rhs(t, y, z, stim, sp, mp, cp, ip, dy, w):
+@njit(RHS_SIG, cache=True, **NO_REFCOUNT)
+def rhs(t, y, z, stim, sp, mp, cp, ip, dy, w, ws):
     """The jump: skeleton, gamma, CE work and the DM blocks, composed from the per-muscle functions."""
-    compose_jump(muscle_lcerel, muscle_rhs, t, y, z, stim, sp, mp, cp, ip, dy, w)
+    compose_jump(muscle_lcerel, muscle_rhs, t, y, z, stim, sp, mp, cp, ip, dy, w, ws)
 
 
 @njit(ADVANCE_SIG, cache=True)

@@ -36,6 +36,7 @@ from .body import active_state, compose_jump, muscle_geometry
 from .layout import (
     ADVANCE_SIG,
     NM,
+    NO_REFCOUNT,
     RHS_SIG,
     ST_OK,
     ST_WINDOW_OVERFLOW,
@@ -208,10 +209,10 @@ def muscle_rhs(m, t, y, z, lmtc, vmtc, q, mp, cp, ip, dy, w):
     return fse
 
 
-@njit(RHS_SIG, cache=True)
-def rhs(t, y, z, stim, sp, mp, cp, ip, dy, w):
+@njit(RHS_SIG, cache=True, **NO_REFCOUNT)
+def rhs(t, y, z, stim, sp, mp, cp, ip, dy, w, ws):
     """The jump: skeleton and activation with the per-muscle CE functions (moments from the step start)."""
-    compose_jump(muscle_lcerel, muscle_rhs, t, y, z, stim, sp, mp, cp, ip, dy, w)
+    compose_jump(muscle_lcerel, muscle_rhs, t, y, z, stim, sp, mp, cp, ip, dy, w, ws)
 
 
 @njit(cache=True)

@@ -33,6 +33,9 @@ from typing import NamedTuple
 
 import numpy as np
 from numba import njit, types
+from numba.core.types import CompileResultWAP
+
+from .body import N_WS
 
 from .layout import (
     ADVANCE_TYPE,
@@ -40,6 +43,7 @@ from .layout import (
     M2,
     N_SHARED,
     NM,
+    NO_REFCOUNT,
     NW,
     RHS_TYPE,
     ST_LCEREL_OUT,
@@ -77,13 +81,48 @@ C_REC, C_SNAP, C_RHS, C_ACC, C_REJ, C_STATUS, C_EVENT = range(7)
 K_T_MOTION, K_Y_LAST, K_T_STOP = range(3)
 
 MODEL = types.Tuple((V, M2, V, IV))  # (sp, mp, cp, ip)
+
+
+class Work(NamedTuple):
+    """Every buffer of one integration, allocated once by the kernel entry (the step loops allocate nothing)."""
+
+    y: object          # state at the step start, and a second state buffer (y1)
+    y1: object
+    z: object          # between-step state, and its update over a step
+    z_new: object
+    k: object          # 7 x ny stage derivatives (Heun uses rows 0 and 1)
+    ys: object         # stage state, and a dense-output state
+    ytmp: object
+    cont: object       # 5 x ny dense-output rows
+    w0: object         # diagnostics at the step start, at its end, and of trial stages
+    w1: object
+    wt: object
+    stim: object
+    cnt: object        # the driver's counters (C_*) and clocks (K_*)
+    clk: object
+
+
+@njit(cache=True)
+def new_work(y_io, z_io, n_switch):
+    """The buffers of one integration: copies of the initial state, zeroed derivatives and diagnostics."""
+    ny = y_io.size
+    # rhs may leave CE-specific w slots unwritten: the diagnostics start at 0
+    return Work(y_io.copy(), np.empty(ny), z_io.copy(), z_io.copy(), np.zeros((7, ny)), np.empty(ny), np.empty(ny),
+                np.empty((5, ny)), np.zeros(NW), np.zeros(NW), np.zeros(NW), np.empty(n_switch),
+                np.zeros(7, dtype=np.int64), np.zeros(3))
+
+
+@njit(cache=True, inline="always")
+def run_model(model):
+    """The model tuple of the step loops: (sp, mp, cp, ip) and the rhs scratch (body.N_WS floats)."""
+    return (model[0], model[1], model[2], model[3], np.zeros(N_WS))
 INTEGRATOR_SIG = types.int64(RHS_TYPE, ADVANCE_TYPE, MODEL, V, V, V, V, V, IV, M2, M2, V)
 
 
 @njit(cache=True, inline="always")
 def call_rhs(rhs, model, t, y, z, stim, dy, w):
-    """rhs(t, y, z, stim) of the model tuple (sp, mp, cp, ip): derivative into dy, diagnostics into w."""
-    rhs(t, y, z, stim, model[0], model[1], model[2], model[3], dy, w)
+    """rhs(t, y, z, stim) of the run's model tuple (sp, mp, cp, ip, ws): derivative into dy, diagnostics into w."""
+    rhs(t, y, z, stim, model[0], model[1], model[2], model[3], dy, w, model[4])
 
 
 @njit(cache=True, inline="always")
@@ -104,6 +143,26 @@ def stims_from_step_start(t0, t_switch, stim0, out):
     """STIM for every stage of a step starting at t0: switched where t0 >= T (right-hand limit)."""
     for m in range(t_switch.size):
         out[m] = 1.0 if t0 >= t_switch[m] else stim0[m]
+
+
+@njit(cache=True, inline="always")
+def copy_into(dst, src):
+    """dst[:] = src, element by element (a slice assignment would need the reference-counting runtime)."""
+    for i in range(dst.size):
+        dst[i] = src[i]
+
+
+@njit(cache=True, fastmath={"reassoc"}, **NO_REFCOUNT)
+def all_finite_sum(v):
+    """True when every entry is finite: sum of 0 x v (NaN as soon as any entry is NaN or inf), vectorised.
+
+    Reassociation lets the compiler vectorise the sum (a serial sum of 10^5 CE states costs more than the
+    rest of a Heun step); it cannot change the answer, 0 or NaN.
+    """
+    s = 0.0
+    for i in range(v.size):
+        s += 0.0 * v[i]
+    return s == 0.0
 
 
 @njit(cache=True, inline="always")
@@ -129,8 +188,10 @@ def guard_margin(w, lo, hi):
 def record_row(rec, k, t, y, w):
     """Store t, the shared states and w in row k of the trajectory buffer."""
     rec[k, 0] = t
-    rec[k, 1:1 + N_SHARED] = y[:N_SHARED]
-    rec[k, 1 + N_SHARED:] = w
+    for i in range(N_SHARED):
+        rec[k, 1 + i] = y[i]
+    for i in range(NW):
+        rec[k, 1 + N_SHARED + i] = w[i]
 
 
 @njit(cache=True, inline="always")
@@ -151,7 +212,7 @@ def grid_time(n, inv_dt, dt):
 
 # -- the shared driver: start, record, snapshot, commit, finish ---------------------------------------------------
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNT)
 def run_start(rhs, model, y, z, stim, opts, iopts, rec, snap, k1, w0, cnt, clk):
     """First derivative and diagnostics at t = 0, row 0 (and the held rows of a start at rest), snapshot 0."""
     call_rhs(rhs, model, 0.0, y, z, stim, k1, w0)
@@ -173,7 +234,7 @@ def run_start(rhs, model, y, z, stim, opts, iopts, rec, snap, k1, w0, cnt, clk):
         cnt[C_EVENT] = EV_TAKEOFF
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNT)
 def take_snapshot(snap, k, t, y, iopts):
     """Store t and the selected states (the indices after the fixed integer options) in row k of the snapshots."""
     snap[k, 0] = t
@@ -213,7 +274,7 @@ def run_stop(status, t_stop, cnt, clk):
     clk[K_T_STOP] = t_stop
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNT)
 def run_finish(y, z, y_out, z_out, w0, opts, iopts, rec, cnt, clk, info):
     """The last trajectory row, the final state into y_out/z_out and the info vector; returns the status."""
     t_off = opts[O_T_OFF]
@@ -222,8 +283,8 @@ def run_finish(y, z, y_out, z_out, w0, opts, iopts, rec, cnt, clk, info):
     if opts[O_RECORD_DT] > 0.0 and 0 < n_rec < iopts[IO_MAX_REC] and t_stop + t_off > rec[n_rec - 1, 0]:
         record_row(rec, n_rec, t_stop + t_off, y, w0)
         n_rec += 1
-    y_out[:] = y
-    z_out[:] = z
+    copy_into(y_out, y)
+    copy_into(z_out, z)
     t_motion = clk[K_T_MOTION]
     info[I_STATUS] = cnt[C_STATUS]
     info[I_T_STOP] = t_stop + t_off
@@ -239,9 +300,9 @@ def run_finish(y, z, y_out, z_out, w0, opts, iopts, rec, cnt, clk, info):
     return cnt[C_STATUS]
 
 
-@njit(INTEGRATOR_SIG, cache=True)
-def heun(rhs, advance, model, y_io, z_io, t_switch, stim0, opts, iopts, rec, snap, info):
-    """Integrate with Heun's method (see module docstring); returns the status code."""
+@njit(cache=True, **NO_REFCOUNT)
+def heun_steps(rhs, advance, model, wk, y_io, z_io, t_switch, stim0, opts, iopts, rec, snap, info):
+    """Heun's step loop on the buffers wk (allocates nothing)."""
     dt, t_max = opts[O_DT], opts[O_T_MAX]
     nd = 1.0 / dt
     inv_dt = round(nd) if abs(nd - round(nd)) < 1e-9 * nd else 0.0
@@ -250,17 +311,8 @@ def heun(rhs, advance, model, y_io, z_io, t_switch, stim0, opts, iopts, rec, sna
     lo, hi = opts[O_LCEREL_MIN], opts[O_LCEREL_MAX]
     rec_dt, max_rec = opts[O_RECORD_DT], iopts[IO_MAX_REC]
     ny = y_io.size
-    y = y_io.copy()
-    z = z_io.copy()
-    z_new = z_io.copy()
-    k1 = np.zeros(ny)
-    k2 = np.zeros(ny)
-    y1 = np.empty(ny)
-    w0 = np.zeros(NW)      # rhs may leave CE-specific slots unwritten
-    w1 = np.zeros(NW)
-    stim = np.empty(t_switch.size)
-    cnt = np.zeros(7, dtype=np.int64)
-    clk = np.zeros(3)
+    y, y1, z, z_new, k1, k2 = wk.y, wk.y1, wk.z, wk.z_new, wk.k[0], wk.k[1]
+    w0, w1, stim, cnt, clk = wk.w0, wk.w1, wk.stim, wk.cnt, wk.clk
     t = 0.0
     n = 0
     if breakpoint_mode:
@@ -286,16 +338,14 @@ def heun(rhs, advance, model, y_io, z_io, t_switch, stim0, opts, iopts, rec, sna
         for i in range(ny):
             y1[i] = y[i] + h * k1[i]
         call_rhs(rhs, model, t_next, y1, z, stim, k2, w1)
-        bad = 0.0
         for i in range(ny):
             y1[i] = y[i] + 0.5 * h * (k1[i] + k2[i])
-            bad += 0.0 * y1[i]          # NaN as soon as any entry is NaN or inf
         # derivative at the new point, with the STIM of the next step's first stage
         if breakpoint_mode:
             stims_from_step_start(t_next, t_switch, stim0, stim)
         call_rhs(rhs, model, t_next, y1, z, stim, k2, w1)
         cnt[C_RHS] += 2
-        if not (bad == 0.0 and all_finite(w1)):
+        if not (all_finite_sum(y1) and all_finite(w1)):
             run_stop(ST_NON_FINITE, t, cnt, clk)
             break
         t_end = t_next
@@ -311,21 +361,21 @@ def heun(rhs, advance, model, y_io, z_io, t_switch, stim0, opts, iopts, rec, sna
         z, z_new = z_new, z
         if cnt[C_EVENT] == EV_TAKEOFF:
             run_stop(ST_OK, t_end, cnt, clk)
-            y[:] = y1
-            w0[:] = w1
+            copy_into(y, y1)
+            copy_into(w0, w1)
             break
         if guard_margin(w1, lo, hi) < 0.0:
             run_stop(ST_LCEREL_OUT, t_next, cnt, clk)
             cnt[C_EVENT] = EV_GUARD
-            y[:] = y1
-            w0[:] = w1
+            copy_into(y, y1)
+            copy_into(w0, w1)
             break
         if on_grid:
             n += 1
         n_taken += 1
         t = t_next
         y, y1 = y1, y          # swap buffers instead of copying (the CE states can be 10^5 long)
-        w0[:] = w1
+        copy_into(w0, w1)
         k1, k2 = k2, k1
         run_snapshot(snap, t, y, iopts, n_taken, cnt)
         if rec_dt > 0.0 and cnt[C_REC] < max_rec and t >= cnt[C_REC] * rec_dt - 1e-12 * rec_dt:
@@ -336,6 +386,13 @@ def heun(rhs, advance, model, y_io, z_io, t_switch, stim0, opts, iopts, rec, sna
             break
     cnt[C_ACC] = n
     return run_finish(y, z, y_io, z_io, w0, opts, iopts, rec, cnt, clk, info)
+
+
+@njit(INTEGRATOR_SIG, cache=True)
+def heun(rhs, advance, model, y_io, z_io, t_switch, stim0, opts, iopts, rec, snap, info):
+    """Integrate with Heun's method (see module docstring); returns the status code."""
+    return heun_steps(rhs, advance, run_model(model), new_work(y_io, z_io, t_switch.size), y_io, z_io, t_switch, stim0,
+                      opts, iopts, rec, snap, info)
 
 
 # Dormand-Prince 5(4) tableau
@@ -351,7 +408,7 @@ D1, D3, D4, D5 = -12715105075 / 11282082432, 87487479700 / 32700410799, -1069076
 D6, D7 = -1453857185 / 822651844, 69997945 / 29380423
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNT)
 def dense_coefficients(y0, y1, h, k1, k3, k4, k5, k6, k7, cont):
     """Rows of the 4th-order DOPRI5 continuous extension (Hairer's contd5) for the step y0 -> y1."""
     for i in range(y0.size):
@@ -379,7 +436,7 @@ def event_value(kind, rhs, model, t, y, z, stim, dy, w, opts):
     return w[W_FY] if kind == EV_TAKEOFF else guard_margin(w, opts[O_LCEREL_MIN], opts[O_LCEREL_MAX])
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNT)
 def locate_event(kind, rhs, model, t0, h, g0, g1, cont, z, stim, ytmp, dy, w, opts):
     """Illinois root of the event function on the dense output in (t0, t0 + h]; returns theta (|dt| < 1e-10 s)."""
     a, b = 0.0, 1.0
@@ -407,7 +464,7 @@ def locate_event(kind, rhs, model, t0, h, g0, g1, cont, z, stim, ytmp, dy, w, op
     return b
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNT)
 def dopri5_stages(rhs, model, t, h, t1, y, z, stim, k, ys, y1, wt, w1):
     """One Dormand-Prince 5(4) trial step from (t, y), k[0] = y'(t): stages k[1..6] (k is 7 x ny), y1 and w1 at t1."""
     ny = y.size
@@ -432,7 +489,7 @@ def dopri5_stages(rhs, model, t, h, t1, y, z, stim, k, ys, y1, wt, w1):
     call_rhs(rhs, model, t1, y1, z, stim, k7, w1)
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNT)
 def dopri5_error(h, y, y1, k, rtol, atol):
     """RMS norm of the embedded 4th-order error estimate, scale atol + rtol max(|y0|, |y1|)."""
     err = 0.0
@@ -444,25 +501,16 @@ def dopri5_error(h, y, y1, k, rtol, atol):
     return math.sqrt(err / ny)
 
 
-@njit(INTEGRATOR_SIG, cache=True)
-def dopri5(rhs, advance, model, y_io, z_io, t_switch, stim0, opts, iopts, rec, snap, info):
-    """Integrate with adaptive Dormand-Prince 5(4) (see module docstring); returns the status code."""
+@njit(cache=True, **NO_REFCOUNT)
+def dopri5_steps(rhs, advance, model, wk, y_io, z_io, t_switch, stim0, opts, iopts, rec, snap, info):
+    """The Dormand-Prince step loop on the buffers wk (allocates nothing)."""
     t_max, rtol, atol = opts[O_T_MAX], opts[O_RTOL], opts[O_ATOL]
     rec_dt, max_rec = opts[O_RECORD_DT], iopts[IO_MAX_REC]
     takeoff = iopts[IO_TAKEOFF] == 1
     max_steps = iopts[IO_MAX_STEPS]
     t_off = opts[O_T_OFF]
-    ny = y_io.size
-    y = y_io.copy()
-    z = z_io.copy()
-    z_new = z_io.copy()
-    k = np.zeros((7, ny))
-    ys, y1, ytmp = np.empty(ny), np.empty(ny), np.empty(ny)
-    cont = np.empty((5, ny))
-    w0, w1, wt = np.zeros(NW), np.zeros(NW), np.zeros(NW)
-    stim = np.empty(t_switch.size)
-    cnt = np.zeros(7, dtype=np.int64)
-    clk = np.zeros(3)
+    y, y1, z, z_new, k, ys, ytmp, cont = wk.y, wk.y1, wk.z, wk.z_new, wk.k, wk.ys, wk.ytmp, wk.cont
+    w0, w1, wt, stim, cnt, clk = wk.w0, wk.w1, wk.wt, wk.stim, wk.cnt, wk.clk
     t = 0.0
     stims_from_step_start(t, t_switch, stim0, stim)
     run_start(rhs, model, y, z, stim, opts, iopts, rec, snap, k[0], w0, cnt, clk)
@@ -526,14 +574,14 @@ def dopri5(rhs, advance, model, y_io, z_io, t_switch, stim0, opts, iopts, rec, s
             break
         z, z_new = z_new, z
         if event != EV_NONE:
-            y[:] = y1
-            w0[:] = w1
+            copy_into(y, y1)
+            copy_into(w0, w1)
             run_stop(ST_LCEREL_OUT if event == EV_GUARD else ST_OK, t_end, cnt, clk)
             cnt[C_EVENT] = event
             break
         t = t1
-        y[:] = y1
-        w0[:] = w1
+        copy_into(y, y1)
+        copy_into(w0, w1)
         run_snapshot(snap, t, y, iopts, cnt[C_ACC], cnt)
         if at_limit:
             # a switch time (or t_max): new STIM, derivative recomputed (no FSAL across a switch)
@@ -548,10 +596,26 @@ def dopri5(rhs, advance, model, y_io, z_io, t_switch, stim0, opts, iopts, rec, s
             h = opts[O_H0]
             err_old = 1e-4
             continue
-        k[0, :] = k[6]
+        copy_into(k[0], k[6])
         h *= min(5.0, max(0.2, 0.9 * err ** -expo * err_old ** beta)) if err > 0.0 else 5.0
         err_old = max(err, 1e-4)
     return run_finish(y, z, y_io, z_io, w0, opts, iopts, rec, cnt, clk, info)
+
+
+@njit(INTEGRATOR_SIG, cache=True)
+def dopri5(rhs, advance, model, y_io, z_io, t_switch, stim0, opts, iopts, rec, snap, info):
+    """Integrate with adaptive Dormand-Prince 5(4) (see module docstring); returns the status code."""
+    return dopri5_steps(rhs, advance, run_model(model), new_work(y_io, z_io, t_switch.size), y_io, z_io, t_switch,
+                        stim0, opts, iopts, rec, snap, info)
+
+
+def first_class(fn, sig):
+    """The compiled function fn (a Numba dispatcher) for sig as a first-class function value, resolved once.
+
+    A dispatcher passed to a kernel is resolved to its compiled address on every call (a compile-result lookup
+    and type hashing in Python); the resolved value skips that (docs/model.md §8).
+    """
+    return CompileResultWAP(fn.get_compile_result(sig))
 
 
 class Method(NamedTuple):

@@ -85,9 +85,14 @@ f8, i8 = types.float64, types.int64
 V = types.Array(f8, 1, "C")
 M2 = types.Array(f8, 2, "C")
 IV = types.Array(i8, 1, "C")
-# rhs(t, y, z, stim, sp, mp, cp, ip, dy, w): writes every entry of dy = dy/dt, and w (diagnostics, see above)
-RHS_SIG = types.void(f8, V, V, V, V, M2, V, IV, V, V)
+# rhs(t, y, z, stim, sp, mp, cp, ip, dy, w, ws): writes every entry of dy = dy/dt and w (diagnostics, see above);
+# ws is the caller's scratch of body.N_WS floats (the rhs allocates nothing)
+RHS_SIG = types.void(f8, V, V, V, V, M2, V, IV, V, V, V)
 # advance(t0, y0, t1, y1, z, z_new, stim, sp, mp, cp, ip) -> status: exact update of z over an accepted step
 ADVANCE_SIG = i8(f8, V, f8, V, V, V, V, V, M2, V, IV)
 RHS_TYPE = types.FunctionType(RHS_SIG)
+# Numba option of the hot functions that allocate nothing: compiled without the runtime's reference counting
+# (every array argument and every array bound inside an inlined helper costs an atomic increment and decrement
+# otherwise: ~55 pairs per Hill rhs call; docs/model.md §8). Such a function may not allocate.
+NO_REFCOUNT = {"_nrt": False}
 ADVANCE_TYPE = types.FunctionType(ADVANCE_SIG)
