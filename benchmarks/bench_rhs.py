@@ -27,7 +27,8 @@ def loop(rhs, n, y, z, stim, sp, mp, cp, ip, dy, w, ws):
 def main() -> None:
     s = Simulator(load_config(ROOT / "configs" / "hill.toml"))
     y = s.y0.copy()
-    args = (y, s.setup.z, s.init.stim0.copy(), s.arrays.sp, s.mp, s.setup.cp, s.arrays.ip, np.zeros_like(y), np.zeros(NW), np.zeros(N_WS))
+    args = (y, s.setup.z, s.init.stim0.copy(), s.arrays.sp, s.mp, s.setup.cp, s.arrays.ip, np.zeros_like(y), np.zeros(NW),
+            np.zeros(N_WS))
     loop(ce_hill.rhs, 10, *args)
     best = np.inf
     for _ in range(7):

@@ -2,13 +2,13 @@
 import numpy as np
 import pytest
 
-from jumpopt.simulate.body import N_WS
 from jumpopt.config import with_overrides
 from jumpopt.equilibrium import equilibrium_state, required_moments
 from jumpopt.model import params as P
 from jumpopt.model.geometry import mtc_length
 from jumpopt.model.skeleton import chain_coefficients, com_state
 from jumpopt.simulate import Simulator, layout as L
+from jumpopt.simulate.body import N_WS
 
 EXPLICIT_KEYS = ("phi", "phid", "lcerel", "gamma", "stim0")
 

@@ -6,11 +6,11 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 import pytest
 
-from jumpopt.simulate.body import N_WS
 from jumpopt.config import MUSCLES, with_overrides
 from jumpopt.crossbridge import constant_velocity_force, steady_fv
 from jumpopt.model.hill import force_length
 from jumpopt.simulate import Simulator, ce_huxley, layout as L
+from jumpopt.simulate.body import N_WS
 
 from conftest import CONFIGS, load_phi0
 

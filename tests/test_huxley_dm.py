@@ -5,7 +5,6 @@ import numpy as np
 import pytest
 from scipy.integrate import quad, solve_ivp
 
-from jumpopt.simulate.body import N_WS
 from jumpopt.config import MUSCLES, with_overrides
 from jumpopt.crossbridge import steady_fv
 from jumpopt.errors import ConfigError
@@ -14,6 +13,7 @@ from jumpopt.model.activation import lemaire_gamma_from_q
 from jumpopt.model.hill import force_length
 from jumpopt.model.huxley import n_iso, rate_f, rate_g
 from jumpopt.simulate import Simulator, ce_huxley_dm, layout as L
+from jumpopt.simulate.body import N_WS
 
 from conftest import CONFIGS, load_phi0
 

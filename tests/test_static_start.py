@@ -6,9 +6,9 @@ import sys
 import numpy as np
 import pytest
 
-from jumpopt.simulate.body import N_WS
 from jumpopt.config import P1, load_config, with_overrides
 from jumpopt.simulate import Simulator, layout as L
+from jumpopt.simulate.body import N_WS
 
 from conftest import CONFIGS
 
@@ -26,8 +26,8 @@ def shipped(name: str, **overrides):
 def start_rates(sim: Simulator):
     """dy/dt and the outputs w at t = 0 with the resting stimulation."""
     y = sim.y0.copy()
-    dy, w = np.zeros_like(y), np.zeros(L.NW)
-    sim.ce.rhs(0.0, y, sim.setup.z, sim.init.stim0.copy(), sim.arrays.sp, sim.mp, sim.setup.cp, sim.arrays.ip, dy, w, np.zeros(N_WS))
+    dy, w, ws = np.zeros_like(y), np.zeros(L.NW), np.zeros(N_WS)
+    sim.ce.rhs(0.0, y, sim.setup.z, sim.init.stim0.copy(), sim.arrays.sp, sim.mp, sim.setup.cp, sim.arrays.ip, dy, w, ws)
     return dy, w
 
 

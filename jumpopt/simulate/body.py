@@ -9,7 +9,6 @@ helpers are inline="always", so a kernel's rhs is one function (docs/model.md §
 """
 import math
 
-import numpy as np
 from numba import njit
 
 from ..model import activation as act, params as P

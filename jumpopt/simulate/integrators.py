@@ -36,7 +36,6 @@ from numba import njit, types
 from numba.core.types import CompileResultWAP
 
 from .body import N_WS
-
 from .layout import (
     ADVANCE_TYPE,
     IV,
