@@ -39,6 +39,7 @@ class Simulator:
         self.setup = self.ce.setup(config, self.arrays, self.init)
         ic = config.integrator
         self.method = I.METHODS[ic.method]
+        self.kernel = self.method.compiled()
         self.rhs = I.first_class(self.ce.rhs, L.RHS_SIG)
         self.advance = I.first_class(self.ce.advance, L.ADVANCE_SIG)
         y0 = np.zeros(L.N_SHARED + self.setup.y_ce.size)
@@ -103,7 +104,7 @@ class Simulator:
         snap = np.zeros((max(n_snap, 1), 1 + self.setup.snap_idx.size))
         t_off, T_kernel = (rest_clock(T) if self.hold_rest else (0.0, T))
         model = (self.arrays.sp, mp, self.setup.cp, self.arrays.ip)
-        self.method.kernel(self.rhs, self.advance, model, y_out, z_out, np.ascontiguousarray(T_kernel, float),
+        self.kernel(self.rhs, self.advance, model, y_out, z_out, np.ascontiguousarray(T_kernel, float),
                            self.init.stim0, self._options(t_max - t_off, record, t_off), self.iopts, rec, snap, info)
         result = self._result(T, info, y_out, z_out, rec if record else None)
         if n_snap and self.ce.snapshots is not None:

@@ -387,7 +387,7 @@ def heun_steps(rhs, advance, model, wk, y_io, z_io, t_switch, stim0, opts, iopts
     return run_finish(y, z, y_io, z_io, w0, opts, iopts, rec, cnt, clk, info)
 
 
-@njit(INTEGRATOR_SIG, cache=True)
+@njit(cache=True)               # compiled for INTEGRATOR_SIG on first use (Method.compiled)
 def heun(rhs, advance, model, y_io, z_io, t_switch, stim0, opts, iopts, rec, snap, info):
     """Integrate with Heun's method (see module docstring); returns the status code."""
     return heun_steps(rhs, advance, run_model(model), new_work(y_io, z_io, t_switch.size), y_io, z_io, t_switch, stim0,
@@ -601,7 +601,7 @@ def dopri5_steps(rhs, advance, model, wk, y_io, z_io, t_switch, stim0, opts, iop
     return run_finish(y, z, y_io, z_io, w0, opts, iopts, rec, cnt, clk, info)
 
 
-@njit(INTEGRATOR_SIG, cache=True)
+@njit(cache=True)               # compiled for INTEGRATOR_SIG on first use (Method.compiled)
 def dopri5(rhs, advance, model, y_io, z_io, t_switch, stim0, opts, iopts, rec, snap, info):
     """Integrate with adaptive Dormand-Prince 5(4) (see module docstring); returns the status code."""
     return dopri5_steps(rhs, advance, run_model(model), new_work(y_io, z_io, t_switch.size), y_io, z_io, t_switch,
@@ -620,9 +620,19 @@ def first_class(fn, sig):
 class Method(NamedTuple):
     """An integration method of the registry: its kernel and how it sets the Simulator's options."""
 
-    kernel: object                   # the compiled kernel (INTEGRATOR_SIG)
+    kernel: object                   # the kernel's dispatcher (INTEGRATOR_SIG)
     fixed_step: bool                 # True: steps on the dt grid (record_dt is rounded to it)
     always_breakpoint: bool          # True: the STIM of a step is that of its start (switch_mode ignored)
+
+    def compiled(self):
+        """The kernel compiled for INTEGRATOR_SIG (loaded from the Numba cache when it is there), and only for it.
+
+        Lazy, so that importing jumpopt.simulate loads no kernel and a run loads only its method's.
+        """
+        if not self.kernel.overloads:
+            self.kernel.compile(INTEGRATOR_SIG.args)
+            self.kernel.disable_compile()          # any other argument types are an error, not a new compile
+        return self.kernel
 
 
 # the integration methods by `integrator.method` (docs/model.md §8)
