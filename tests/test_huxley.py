@@ -127,3 +127,53 @@ def test_random_patterns_no_nan_200():
     """The same over 200 patterns (slow)."""
     rows = _sweep(200)
     assert all(all(math.isfinite(v) for v in row) for row in rows)
+
+
+def _full_range_rhs(sim, y, z, stim):
+    """The rhs with every bin evaluated (z = the whole grid) into a zeroed buffer: the full sweep."""
+    cp = sim.setup.cp
+    z_full = z.copy()
+    for m in range(6):
+        z_full[2 * m], z_full[2 * m + 1] = 0, int(cp[ce_huxley.CP_MUS + ce_huxley.MB * m + ce_huxley.M_NBINS]) - 1
+    dy, w = np.zeros_like(y), np.zeros(L.NW)
+    ce_huxley.rhs(0.0, y, z_full, stim, sim.arrays.sp, sim.mp, cp, sim.arrays.ip, dy, w)
+    return dy, w
+
+
+def test_occupied_range_equals_full_sweep(p1_run, huxley_config):
+    """From take-off (vasti shortening fast: bridges dragged far below x = 0) 300 Heun steps touching only the
+    occupied bins, with the integrator's two reused derivative buffers, give every derivative entry and F_CE of a
+    full sweep over all bins (docs/model.md §11.1): a too-narrow range or a stale, unzeroed bin would differ. The
+    sweep also sees the ~1e-21 remainders that pruned bins get from the step's old derivative (as before this
+    change), far below the 1e-12 Fmax tolerance."""
+    sim = Simulator(huxley_config)
+    cp, sp, mp, ip = sim.setup.cp, sim.arrays.sp, sim.mp.copy(), sim.arrays.ip
+    y, z = p1_run.state["y"].copy(), p1_run.state["z"].copy()
+    vas = MUSCLES.index("vas")
+    base = ce_huxley.CP_MUS + ce_huxley.MB * vas
+    off, x0s, dx = int(cp[base + ce_huxley.M_YOFF]) + ce_huxley.B_BINS, cp[base + ce_huxley.M_X0], cp[ce_huxley.CP_DX]
+    shift = cp[ce_huxley.CP_SF] * (y[off - ce_huxley.B_BINS] / cp[base + ce_huxley.M_LCEOPT] - cp[base + ce_huxley.M_LCEREL0])
+    x = x0s + dx * np.arange(int(cp[base + ce_huxley.M_NBINS])) + shift
+    n = y[off:off + x.size]
+    assert x[n > 1e-12 * n.max()].min() < -0.5          # the test state has bridges far below the support
+    stim = np.ones(6)
+    k1, k2, z_new = np.zeros_like(y), np.zeros_like(y), z.copy()
+    w = np.zeros(L.NW)
+    h = 1e-5
+    ce_huxley.rhs(0.0, y, z, stim, sp, mp, cp, ip, k1, w)
+    shrunk = 0
+    for step in range(300):
+        y1 = y + h * k1
+        ce_huxley.rhs(0.0, y1, z, stim, sp, mp, cp, ip, k2, w)
+        ref, w_ref = _full_range_rhs(sim, y1, z, stim)
+        np.testing.assert_allclose(k2, ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())
+        np.testing.assert_allclose(L.W.get(w, "fce"), L.W.get(w_ref, "fce"), rtol=0, atol=1e-12 * FMAX.min())
+        y1 = y + 0.5 * h * (k1 + k2)
+        ce_huxley.rhs(0.0, y1, z, stim, sp, mp, cp, ip, k2, w)
+        ref, w_ref = _full_range_rhs(sim, y1, z, stim)
+        np.testing.assert_allclose(k2, ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())
+        assert ce_huxley.advance(0.0, y, h, y1, z, z_new, stim, sp, mp, cp, ip) == L.ST_OK
+        shrunk += int(z_new[2 * vas] > z[2 * vas] or z_new[2 * vas + 1] < z[2 * vas + 1])
+        z, z_new = z_new, z
+        y, k1, k2 = y1, k2, k1
+    assert shrunk > 0                                   # the range moved: stale bins had to be zeroed

@@ -12,10 +12,16 @@ CE velocity follows from dF_SE/dt = dF_CE/dt + dF_PE/dt (A.6):
 with n_i' the kinetics at the current x_i. Force-free rule (no attached bridges, both springs
 slack, the denominator 0): the CE follows the MTC (lce' = L_MTC'), keeping the slack SEE length.
 
-Only bins inside the support of f or with n != 0 are evaluated (A.9); after each accepted step
-`advance` sets n = 0 for bins outside the support below `prune` times the muscle's largest n (the
-stability trap of A.9: far bins with tiny n would grow under Heun) and stores the range of non-zero
-bins in z. A run whose attachment region reaches the end of its grid stops with grid_exhausted; one whose force
+Only the occupied range is touched (A.9, docs/model.md §11.1): z holds per muscle an index range that
+contains every bin with n != 0 and the support of f at the last accepted state (widened by SUPPORT_PAD
+bins); rhs evaluates the union of that range and the current support and zeroes only a band of
+ZERO_BAND bins on each side (the bins earlier calls may have written), never the whole derivative.
+After each accepted step `advance` sets n = 0 for bins outside the support below `prune` times the
+muscle's largest n (the stability trap of A.9: far bins with tiny n would grow under Heun) and stores
+the new range; it shrinks by at most SHRINK bins per end and step, so every bin written by a call of
+the last two steps lies within ZERO_BAND of the next call's range (the integrators write each
+derivative buffer at least once every two accepted steps).
+A run whose attachment region reaches the end of its grid stops with grid_exhausted; one whose force
 balance is off by more than 5 % Fmax (an unstable step: dt too large for the explicit scheme) stops
 with diverged instead of producing a false take-off from an exploded state.
 The grid covers every bond length the attachment region can reach for lcerel within the guards.
@@ -57,6 +63,9 @@ M_YOFF, M_NBINS, M_X0, M_KF, M_ISO, M_LCEREL0, M_LCEOPT = range(MB)
 B_LCE, B_DETACH, B_BINS = 0, 1, 2
 W_DETACH, W_BALANCE = W_EXTRA, W_EXTRA + 6
 MAX_IMBALANCE = 0.05     # |F_SE - F_CE - F_PE| / Fmax above this: the explicit scheme diverged (status diverged)
+SUPPORT_PAD = 16         # bins: the stored range covers the support of f at the accepted state +- this
+SHRINK = 16              # bins: the stored range shrinks by at most this per end and accepted step
+ZERO_BAND = 4 * SHRINK   # bins: rhs zeroes this many bins beyond each end of its range (>= 2 SHRINK, see docstring)
 
 
 @njit(cache=True)
@@ -85,24 +94,28 @@ def muscle_rhs(m, t, y, z, lmtc, vmtc, q, mp, cp, ip, dy, w):
     lcerel = lce / lce_opt
     shift = sf * (lcerel - cp[base + M_LCEREL0])
     a = q * force_length(lcerel, mp[m, P.MP_WIDTH], ip[P.IP_FL], mp[m, P.MP_FL_FLOOR])
-    n = y[off + B_BINS:off + B_BINS + nb]
-    dn = dy[off + B_BINS:off + B_BINS + nb]
-    dn[:] = 0.0
+    nb0 = off + B_BINS
     s_lo, s_hi = support_range(shift, x0s, dx, eps, nb)
     lo = max(0, min(s_lo, int(z[2 * m])))
     hi = min(nb - 1, max(s_hi, int(z[2 * m + 1])))
+    # bins outside [lo, hi] that an earlier call may have written: only a band next to the range (module docstring)
+    for i in range(nb0 + max(0, lo - ZERO_BAND), nb0 + lo):
+        dy[i] = 0.0
+    for i in range(nb0 + hi + 1, nb0 + min(nb, hi + 1 + ZERO_BAND)):
+        dy[i] = 0.0
     sum_n = 0.0
     sum_xn = 0.0
     sum_xdn = 0.0
     sum_gn = 0.0
     for i in range(lo, hi + 1):
         x = x0s + i * dx + shift
-        rate, g = bin_rate(n[i], x, a, f1, g1, g2, g3, eps)
-        dn[i] = rate
-        sum_n += n[i]
-        sum_xn += x * n[i]
+        ni = y[nb0 + i]
+        rate, g = bin_rate(ni, x, a, f1, g1, g2, g3, eps)
+        dy[nb0 + i] = rate
+        sum_n += ni
+        sum_xn += x * ni
         sum_xdn += x * rate
-        sum_gn += g * n[i]
+        sum_gn += g * ni
     fce = kf * sum_xn
     fse, kse, fpe, kpe = mtc_springs(lmtc, lce, mp, ip, m)
     den = kf * (sf / lce_opt) * sum_n + kse + kpe
@@ -128,7 +141,7 @@ def rhs(t, y, z, stim, sp, mp, cp, ip, dy, w):
 
 @njit(cache=True)
 def muscle_advance(m, y1, z_new, lmtc, mp, cp, ip):
-    """Muscle m after an accepted step (MTC length lmtc, m): prune bins in y1, store the non-zero range in z_new."""
+    """Muscle m after an accepted step (MTC length lmtc, m): prune bins in y1, store the occupied range in z_new."""
     sf, dx, eps, prune = cp[CP_SF], cp[CP_DX], cp[CP_EPS], cp[CP_PRUNE]
     base = CP_MUS + MB * m
     off, nb = int(cp[base + M_YOFF]), int(cp[base + M_NBINS])
@@ -161,16 +174,21 @@ def muscle_advance(m, y1, z_new, lmtc, mp, cp, ip):
         elif n[i] != 0.0:
             first = min(first, i)
             last = max(last, i)
-    if last < 0:
-        first, last = s_lo, s_hi
-    z_new[2 * m] = first
-    z_new[2 * m + 1] = last
+    # the stored range: non-zero bins, the support +- SUPPORT_PAD, and the old range shrunk by at most SHRINK
+    first = min(first, s_lo - SUPPORT_PAD)
+    last = max(last, s_hi + SUPPORT_PAD)
+    z_lo, z_hi = int(z_new[2 * m]), int(z_new[2 * m + 1])
+    if z_lo + SHRINK <= z_hi - SHRINK:
+        first = min(first, z_lo + SHRINK)
+        last = max(last, z_hi - SHRINK)
+    z_new[2 * m] = max(0, first)
+    z_new[2 * m + 1] = min(nb - 1, last)
     return ST_OK
 
 
 @njit(ADVANCE_SIG, cache=True)
 def advance(t0, y0, t1, y1, z, z_new, stim, sp, mp, cp, ip):
-    """After an accepted step: prune negligible bins outside the support (in y1) and store the non-zero ranges in z."""
+    """After an accepted step: prune negligible bins outside the support (in y1) and store the occupied ranges in z."""
     lmtc, _, _ = muscle_geometry(y1, mp)
     for m in range(NM):
         z_new[2 * m] = z[2 * m]
