@@ -137,7 +137,7 @@ def _full_range_rhs(sim, y, z, stim):
     for m in range(6):
         z_full[2 * m], z_full[2 * m + 1] = 0, int(cp[ce_huxley.CP_MUS + ce_huxley.MB * m + ce_huxley.M_NBINS]) - 1
     dy, w = np.zeros_like(y), np.zeros(L.NW)
-    ce_huxley.rhs(0.0, y, z_full, stim, sim.arrays.sp, sim.mp, cp, sim.arrays.ip, dy, w)
+    ce_huxley.rhs(0.0, y, z_full, stim, sim.arrays.sp, sim.mp, cp, sim.arrays.ip, dy, w, np.zeros(N_WS))
     return dy, w
 
 
@@ -159,18 +159,18 @@ def test_occupied_range_equals_full_sweep(p1_run, huxley_config):
     assert x[n > 1e-12 * n.max()].min() < -0.5          # the test state has bridges far below the support
     stim = np.ones(6)
     k1, k2, z_new = np.zeros_like(y), np.zeros_like(y), z.copy()
-    w = np.zeros(L.NW)
+    w, ws = np.zeros(L.NW), np.zeros(N_WS)
     h = 1e-5
-    ce_huxley.rhs(0.0, y, z, stim, sp, mp, cp, ip, k1, w)
+    ce_huxley.rhs(0.0, y, z, stim, sp, mp, cp, ip, k1, w, ws)
     shrunk = 0
     for step in range(300):
         y1 = y + h * k1
-        ce_huxley.rhs(0.0, y1, z, stim, sp, mp, cp, ip, k2, w)
+        ce_huxley.rhs(0.0, y1, z, stim, sp, mp, cp, ip, k2, w, ws)
         ref, w_ref = _full_range_rhs(sim, y1, z, stim)
         np.testing.assert_allclose(k2, ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())
         np.testing.assert_allclose(L.W.get(w, "fce"), L.W.get(w_ref, "fce"), rtol=0, atol=1e-12 * FMAX.min())
         y1 = y + 0.5 * h * (k1 + k2)
-        ce_huxley.rhs(0.0, y1, z, stim, sp, mp, cp, ip, k2, w)
+        ce_huxley.rhs(0.0, y1, z, stim, sp, mp, cp, ip, k2, w, ws)
         ref, w_ref = _full_range_rhs(sim, y1, z, stim)
         np.testing.assert_allclose(k2, ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())
         assert ce_huxley.advance(0.0, y, h, y1, z, z_new, stim, sp, mp, cp, ip) == L.ST_OK
