@@ -234,6 +234,8 @@ def magnus_update(n, xa, xb, aa, ab, hs, f1, g1, g2, g3, eps):
     ka = fa + ga
     kb_ = fb + gb
     big = 0.5 * hs * (ka + kb_)
+    if fa == 0.0 and fb == 0.0:                   # both Gauss points in a tail: alpha = 0, the same value exactly
+        return flush(math.exp(-big) * n)
     alpha = 0.5 * hs * (aa * fa + ab * fb) + MAGNUS * hs * hs * (ka * ab * fb - kb_ * aa * fa)
     e = math.exp(-big)
     phi = (1.0 - e) / big if big > 1e-12 else 1.0 - 0.5 * big
@@ -293,9 +295,10 @@ def sweep(n_old, n_new, j0, j1, ja, jb, kb, dx, s0, s1, a0, a1, h, max_travel, f
     smin, smax = min(s0, s1), max(s0, s1)
     # the plateau map n -> pe n + pc over the whole step
     pe, pc = 1.0, 0.0
+    inv_sub = 1.0 / n_sub
     for i in range(n_sub):
-        th1 = (i + 0.5 - GAUSS) / n_sub
-        th2 = (i + 0.5 + GAUSS) / n_sub
+        th1 = (i + 0.5 - GAUSS) * inv_sub
+        th2 = (i + 0.5 + GAUSS) * inv_sub
         aa = a0 + th1 * (a1 - a0)
         ab = a0 + th2 * (a1 - a0)
         ka = f1 + g1
@@ -342,14 +345,98 @@ def sweep(n_old, n_new, j0, j1, ja, jb, kb, dx, s0, s1, a0, a1, h, max_travel, f
             n = flush(pe * n + pc)
         else:
             for i in range(n_sub):
-                th1 = (i + 0.5 - GAUSS) / n_sub
-                th2 = (i + 0.5 + GAUSS) / n_sub
+                th1 = (i + 0.5 - GAUSS) * inv_sub
+                th2 = (i + 0.5 + GAUSS) * inv_sub
                 n = magnus_update(n, xi + s0 + th1 * ds, xi + s0 + th2 * ds, a0 + th1 * (a1 - a0),
                                   a0 + th2 * (a1 - a0), hs, f1, g1, g2, g3, eps)
         n_new[j] = n
         m0 += n
         m1 += xi * n
     return m0, m1
+
+
+@njit(cache=True)
+def end_sums(nv, off, j0, j1, kb, dx, s1, f1, g1, g2, g3, eps):
+    """Sums over window bins j0..j1 (n = nv[off + j], x = k dx + s1): F_0,1 = sum xi^j f, L_0,1 = sum xi^j (f + g) n,
+    sum g n, M_0,1 = sum xi^j n and max |n| (A.3 rates at the end positions).
+
+    The bins are walked in order through the five pieces of the rates (left tail, blend, plateau, blend, right
+    tail; the same comparisons as `rates_fused`), so only the blends evaluate a cosine and the tails and the plateau
+    take their constant or quadratic rates without a branch per bin; equal to summing `rates_fused` to rounding.
+    """
+    sf0 = sf1 = sl0 = sl1 = sd = sm0 = sm1 = nmax = 0.0
+    j = j0
+    if eps <= 0.0:                                  # unsmoothed rates: no blends, every bin through rates_fused
+        for j in range(j0, j1 + 1):
+            xi = (kb + j) * dx
+            n = nv[off + j]
+            f, g = rates_fused(xi + s1, f1, g1, g2, g3, eps)
+            sf0 += f
+            sf1 += xi * f
+            sl0 += (f + g) * n
+            sl1 += xi * (f + g) * n
+            sd += g * n
+            sm0 += n
+            sm1 += xi * n
+            nmax = max(nmax, abs(n))
+        return sf0, sf1, sl0, sl1, sd, sm0, sm1, nmax
+    t0 = t1 = 0.0                                   # sum g n and sum xi g n over both tails (f = 0 there)
+    while j <= j1:                                  # x < -eps: g = g2 (1 + (x + eps)^2)
+        xi = (kb + j) * dx
+        x = xi + s1
+        if x >= -eps:
+            break
+        d = x + eps
+        n = nv[off + j]
+        gn = g2 * (1.0 + d * d) * n
+        t0 += gn
+        t1 += xi * gn
+        sm0 += n
+        sm1 += xi * n
+        nmax = max(nmax, abs(n))
+        j += 1
+    pn = pxn = px = 0.0                             # the plateau eps <= x <= 1 - eps: sum n, sum xi n, sum xi
+    cnt = 0
+    while j <= j1:                                  # the two blends and the plateau
+        xi = (kb + j) * dx
+        x = xi + s1
+        if x >= 1.0 + eps:
+            break
+        n = nv[off + j]
+        if eps <= x <= 1.0 - eps:
+            pn += n
+            pxn += xi * n
+            px += xi
+            cnt += 1
+        else:
+            f, g = rates_fused(x, f1, g1, g2, g3, eps)
+            sf0 += f
+            sf1 += xi * f
+            sl0 += (f + g) * n
+            sl1 += xi * (f + g) * n
+            sd += g * n
+        sm0 += n
+        sm1 += xi * n
+        nmax = max(nmax, abs(n))
+        j += 1
+    while j <= j1:                                  # x >= 1 + eps: g = g3 (1 + (x - 1 - eps)^2)
+        xi = (kb + j) * dx
+        d = xi + s1 - 1.0 - eps
+        n = nv[off + j]
+        gn = g3 * (1.0 + d * d) * n
+        t0 += gn
+        t1 += xi * gn
+        sm0 += n
+        sm1 += xi * n
+        nmax = max(nmax, abs(n))
+        j += 1
+    k = f1 + g1
+    sf0 += cnt * f1
+    sf1 += f1 * px
+    sl0 += k * pn + t0
+    sl1 += k * pxn + t1
+    sd += g1 * pn + t0
+    return sf0, sf1, sl0, sl1, sd, sm0, sm1, nmax
 
 
 @njit(cache=True)
@@ -388,20 +475,7 @@ def muscle_advance(m, t0, t1, z, z_new, lmtc, q1, mp, cp, ip):
     s1 = sf * (lce1 - lce_init) / lce_opt
     a1 = q1 * force_length(lce1 / lce_opt, mp[m, P.MP_WIDTH], ip[P.IP_FL], mp[m, P.MP_FL_FLOOR])
     # rates at the end positions: the kinetic rates of the moments for the next step, and detachment
-    nmax = 0.0
-    sf0 = sf1 = sl0 = sl1 = sd = sm0 = sm1 = 0.0
-    for j in range(j0, j1 + 1):
-        xi = (kb + j) * dx
-        n = z_new[b + NH + j]
-        f, g = rates_fused(xi + s1, f1, g1, g2, g3, eps)
-        sf0 += f
-        sf1 += xi * f
-        sl0 += (f + g) * n
-        sl1 += xi * (f + g) * n
-        sd += g * n
-        sm0 += n
-        sm1 += xi * n
-        nmax = max(nmax, abs(n))
+    sf0, sf1, sl0, sl1, sd, sm0, sm1, nmax = end_sums(z_new, b + NH, j0, j1, kb, dx, s1, f1, g1, g2, g3, eps)
     # leaving bins: outside the support and negligible, from both ends of the window
     lo1, hi1 = support_indices(s1, dx, eps, kb)
     thr = cp[CP_DROP] * nmax
