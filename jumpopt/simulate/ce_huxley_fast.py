@@ -289,6 +289,12 @@ def sweep(n_old, n_new, j0, j1, ja, jb, kb, dx, s0, s1, a0, a1, h, max_travel, f
     (f = f1, g = g1) takes the composed affine map of the sub-steps, common to all of them; a bin that
     stays in one quadratic tail of g (f = 0) decays by exp(-int g dt) in closed form (tail_decay).
     """
+    return sweep_at(n_old, n_new, 0, j0, j1, ja, jb, kb, dx, s0, s1, a0, a1, h, max_travel, f1, g1, g2, g3, eps)
+
+
+@njit(cache=True)
+def sweep_at(n_old, n_new, off, j0, j1, ja, jb, kb, dx, s0, s1, a0, a1, h, max_travel, f1, g1, g2, g3, eps):
+    """`sweep` on the bins n[off + j] of the whole z vectors (no array views)."""
     n_sub = max(1, int(math.ceil(abs(s1 - s0) / max_travel)))
     hs = h / n_sub
     ds = s1 - s0
@@ -322,24 +328,24 @@ def sweep(n_old, n_new, j0, j1, ja, jb, kb, dx, s0, s1, a0, a1, h, max_travel, f
     if jl >= j0:
         fac, rat, q = tail_factors(kb + jl, -1, dx, s0, ds, h, g1, g2, g3, eps)
         for j in range(jl, j0 - 1, -1):
-            n = flush(n_old[j] * fac) if ja <= j <= jb else 0.0
+            n = flush(n_old[off + j] * fac) if ja <= j <= jb else 0.0
             fac *= rat
             rat *= q
-            n_new[j] = n
+            n_new[off + j] = n
             m0 += n
             m1 += (kb + j) * dx * n
     if jr <= j1:
         fac, rat, q = tail_factors(kb + jr, 1, dx, s0, ds, h, g1, g2, g3, eps)
         for j in range(jr, j1 + 1):
-            n = flush(n_old[j] * fac) if ja <= j <= jb else 0.0
+            n = flush(n_old[off + j] * fac) if ja <= j <= jb else 0.0
             fac *= rat
             rat *= q
-            n_new[j] = n
+            n_new[off + j] = n
             m0 += n
             m1 += (kb + j) * dx * n
     for j in range(max(j0, jl + 1), min(j1, jr - 1) + 1):
         xi = (kb + j) * dx
-        n = n_old[j] if ja <= j <= jb else 0.0
+        n = n_old[off + j] if ja <= j <= jb else 0.0
         xlo, xhi = xi + smin, xi + smax
         if eps > 0.0 and xlo >= eps and xhi <= 1.0 - eps:
             n = flush(pe * n + pc)
@@ -349,7 +355,7 @@ def sweep(n_old, n_new, j0, j1, ja, jb, kb, dx, s0, s1, a0, a1, h, max_travel, f
                 th2 = (i + 0.5 + GAUSS) * inv_sub
                 n = magnus_update(n, xi + s0 + th1 * ds, xi + s0 + th2 * ds, a0 + th1 * (a1 - a0),
                                   a0 + th2 * (a1 - a0), hs, f1, g1, g2, g3, eps)
-        n_new[j] = n
+        n_new[off + j] = n
         m0 += n
         m1 += xi * n
     return m0, m1
@@ -468,7 +474,7 @@ def muscle_advance(m, t0, t1, z, z_new, lmtc, q1, mp, cp, ip):
         j0, j1 = min(ja, lo0, lo1), max(jb, hi0, hi1)
         if j0 < 0 or j1 > wcap - 1:
             return ST_WINDOW_OVERFLOW
-        m0, m1 = sweep(z[b + NH:b + NH + wcap], z_new[b + NH:b + NH + wcap], j0, j1, ja, jb, kb, dx, s0, s1,
+        m0, m1 = sweep_at(z, z_new, b + NH, j0, j1, ja, jb, kb, dx, s0, s1,
                        a0, a1, h, cp[CP_TRAVEL], f1, g1, g2, g3, eps)
         A, B = ce_force_coefficients(kf, sf, lce_opt, lce_init, m0, m1)
         lce1 = solve_lce_closed(lmtc, A, B, lse0, kse, lpe0, kpe, lce1, z[b + H_LSE])
