@@ -51,8 +51,7 @@ import numpy as np
 
 __all__ = [
     "P_MIN", "P_MAX", "S2_MIN", "S2_MAX", "Q0_TINY",
-    "blend_table", "source_moments", "gaussian_shape", "loss_moments", "loss_expectations", "moment_rates",
-    "full_rates", "shape_rates", "shape_rates_at",
+    "blend_table", "source_moments", "gaussian_shape", "loss_moments", "moment_rates", "full_rates", "shape_rates",
     "shape_from_moments", "moments_from_shape", "DMRates",
     "true_iso_moments", "steady_shape", "steady_moments", "isometric_moments", "dm_steady_fv",
 ]
@@ -202,16 +201,7 @@ def loss_moments(q0, p, var, f1, g1, g2, g3, eps, tab, nq):
     Gauss-Legendre rule (`blend_table`).
     """
     sigma = math.sqrt(var)
-    e0, e1, e2, eg = loss_expectations(p, var, sigma, 1.0 / sigma, f1, g1, g2, g3, eps, tab, 0, nq)
-    return q0 * e0, q0 * e1, q0 * e2, q0 * eg
-
-
-@numba.njit(cache=True)
-def loss_expectations(p, var, sigma, inv, f1, g1, g2, g3, eps, tab, k0, nq):
-    """E[x^l (f + g)] (l = 0, 1, 2) and E[g] over N(p, var) (loss_moments at Q0 = 1); sigma = sqrt(var), inv = 1/sigma.
-
-    The blend table `blend_table` is read at tab[k0:k0 + 6 nq] (so a kernel passes its parameter vector, no view).
-    """
+    inv = 1.0 / sigma
     t1, p1, c1 = _end(-eps, p, inv)
     t2, p2, c2 = _end(eps, p, inv)
     t3, p3, c3 = _end(1.0 - eps, p, inv)
@@ -245,13 +235,12 @@ def loss_expectations(p, var, sigma, inv, f1, g1, g2, g3, eps, tab, k0, nq):
     # the two blends: Gauss-Legendre with the tabulated w f, w g
     if eps > 0.0:                                 # the density's factor 1/(sqrt(2 pi) sigma) once, after the sums
         b0 = b1 = b2 = bg = 0.0
-        h2 = -0.5 * inv * inv
-        for i in range(k0, k0 + 2 * nq):
+        for i in range(2 * nq):
             x = tab[i]
-            dxp = x - p
-            e = math.exp(h2 * (dxp * dxp))
-            wg = tab[i + 4 * nq] * e
-            wk = tab[i + 2 * nq] * e + wg
+            z = (x - p) * inv
+            e = math.exp(-0.5 * z * z)
+            wg = tab[4 * nq + i] * e
+            wk = tab[2 * nq + i] * e + wg
             b0 += wk
             b1 += wk * x
             b2 += wk * x * x
@@ -261,7 +250,7 @@ def loss_expectations(p, var, sigma, inv, f1, g1, g2, g3, eps, tab, k0, nq):
         l1 += c * b1
         l2 += c * b2
         d += c * bg
-    return l0, l1, l2, d
+    return q0 * l0, q0 * l1, q0 * l2, q0 * d
 
 
 @numba.njit(cache=True)
@@ -302,26 +291,14 @@ def shape_rates(lq0, p, lvar, a, s0, s1, s2, f1, g1, g2, g3, eps, tab, nq):
     sigma^2 further out; the source terms use the state itself and pull it back. Q0 > 0 and sigma^2 > 0 by
     construction.
     """
-    return shape_rates_at(lq0, p, lvar, a, s0, s1, s2, f1, g1, g2, g3, eps, tab, 0, nq)
-
-
-@numba.njit(cache=True)
-def shape_rates_at(lq0, p, lvar, a, s0, s1, s2, f1, g1, g2, g3, eps, tab, k0, nq):
-    """shape_rates with the blend table at tab[k0:k0 + 6 nq] (the kernel's parameter vector; no view).
-
-    sigma = exp(ln sigma^2 / 2) and sigma^2 = sigma sigma: one exponential, no square root unless the variance clamp
-    is active (equal to exp(ln sigma^2) and sqrt(sigma^2) to rounding).
-    """
     lq = min(max(lq0, -300.0), 300.0)          # keeps every term finite for any finite state (never reached)
     q0 = math.exp(lq)
     r = a / q0
-    sd = math.exp(0.5 * min(max(lvar, -30.0), 30.0))
-    var = sd * sd
+    var = math.exp(min(max(lvar, -30.0), 30.0))
     p = min(max(p, -1e3), 1e3)
     pe = min(max(p, P_MIN), P_MAX)
     ve = min(max(var, S2_MIN), S2_MAX)
-    se = sd if ve == var else math.sqrt(ve)
-    e0, e1, e2, eg = loss_expectations(pe, ve, se, 1.0 / se, f1, g1, g2, g3, eps, tab, k0, nq)
+    e0, e1, e2, eg = loss_moments(1.0, pe, ve, f1, g1, g2, g3, eps, tab, nq)
     c1 = e1 - pe * e0
     c2 = e2 - 2.0 * pe * e1 + (pe * pe - ve) * e0
     src2 = s2 - 2.0 * p * s1 + (p * p - var) * s0

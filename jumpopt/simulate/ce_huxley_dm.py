@@ -32,7 +32,7 @@ from numba import njit
 
 from ..model import params as P
 from ..model.hill import force_length
-from ..model.moments import DMRates, moments_from_shape, shape_rates_at, steady_shape, true_iso_moments
+from ..model.moments import DMRates, moments_from_shape, shape_rates, steady_shape, true_iso_moments
 from .body import compose_jump, mtc_springs
 from .layout import ADVANCE_SIG, N_SHARED, RHS_SIG, W_EXTRA, W_FCE, W_FPE, W_FSE, W_LCEREL, W_VCEREL, Y_WORK
 from .registry import CESetup
@@ -60,6 +60,7 @@ def muscle_rhs(m, t, y, z, lmtc, vmtc, q, mp, cp, ip, dy, w):
     f1, g1, g2, g3, eps, sf = cp[CP_F1], cp[CP_G1], cp[CP_G2], cp[CP_G3], cp[CP_EPS], cp[CP_SF]
     s0, s1, s2 = cp[CP_S0], cp[CP_S1], cp[CP_S2]
     nq = int(cp[CP_NQ])
+    tab = cp[CP_TAB:CP_TAB + 6 * nq]
     base = CP_MUS + MB * m
     off, kf = int(cp[base + M_YOFF]), cp[base + M_KF]
     lce_opt = mp[m, P.MP_LCEOPT]
@@ -67,7 +68,7 @@ def muscle_rhs(m, t, y, z, lmtc, vmtc, q, mp, cp, ip, dy, w):
     lcerel = lce / lce_opt
     lq0, p, lvar = y[off + B_LQ0], y[off + B_P], y[off + B_LVAR]
     a = q * force_length(lcerel, mp[m, P.MP_WIDTH], ip[P.IP_FL], mp[m, P.MP_FL_FLOOR])
-    dlq0, dp, dlvar, k1, detach, q0 = shape_rates_at(lq0, p, lvar, a, s0, s1, s2, f1, g1, g2, g3, eps, cp, CP_TAB, nq)
+    dlq0, dp, dlvar, k1, detach, q0 = shape_rates(lq0, p, lvar, a, s0, s1, s2, f1, g1, g2, g3, eps, tab, nq)
     fce = kf * q0 * p
     fse, kse, fpe, kpe = mtc_springs(lmtc, lce, mp, ip, m)
     den = kf * (sf / lce_opt) * q0 + kse + kpe
