@@ -482,6 +482,7 @@ def muscle_advance(m, t0, t1, z, z_new, lmtc, q1, mp, cp, ip):
     a1 = q1 * force_length(lce1 / lce_opt, mp[m, P.MP_WIDTH], ip[P.IP_FL], mp[m, P.MP_FL_FLOOR])
     # rates at the end positions: the kinetic rates of the moments for the next step, and detachment
     sf0, sf1, sl0, sl1, sd, sm0, sm1, nmax = end_sums(z_new, b + NH, j0, j1, kb, dx, s1, f1, g1, g2, g3, eps)
+    m0_end = sm0
     # leaving bins: outside the support and negligible, from both ends of the window
     lo1, hi1 = support_indices(s1, dx, eps, kb)
     thr = cp[CP_DROP] * nmax
@@ -523,7 +524,10 @@ def muscle_advance(m, t0, t1, z, z_new, lmtc, q1, mp, cp, ip):
     z_new[b + H_F0], z_new[b + H_F1], z_new[b + H_L0], z_new[b + H_L1] = sf0, sf1, sl0, sl1
     z_new[b + H_A] = a1
     z_new[b + H_D] = sd
-    z_new[b + H_DETACH] = z[b + H_DETACH] + 0.5 * h * (z[b + H_D] + sd) / cp[base + M_ISO]
+    # detachment over the step from the bins' balance: int sum g n dt = -dM0 + int (a F0 - sum f n) dt (A.2), the
+    # smooth attachment terms by the trapezoid rule (sum f n = L0 - D)
+    gain = 0.5 * h * ((z[b + H_A] * z[b + H_F0] - (z[b + H_L0] - z[b + H_D])) + (a1 * sf0 - (sl0 - sd)))
+    z_new[b + H_DETACH] = z[b + H_DETACH] + (z[b + H_M0] - m0_end + gain) / cp[base + M_ISO]
     z_new[b + H_DROP_N], z_new[b + H_DROP_XN], z_new[b + H_DROP_MAX] = drop_n, drop_xn, drop_max
     z_new[b + H_WMAX] = max(z[b + H_WMAX], width)
     z_new[b + H_AMAX] = max(z[b + H_AMAX], a1)
