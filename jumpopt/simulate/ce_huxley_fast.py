@@ -235,6 +235,8 @@ def magnus_update(n, xa, xb, aa, ab, hs, f1, g1, g2, g3, eps):
     ka = fa + ga
     kb_ = fb + gb
     big = 0.5 * hs * (ka + kb_)
+    if fa == 0.0 and fb == 0.0:                   # both Gauss points in a tail: alpha = 0, the same value exactly
+        return flush(math.exp(-big) * n)
     alpha = 0.5 * hs * (aa * fa + ab * fb) + MAGNUS * hs * hs * (ka * ab * fb - kb_ * aa * fa)
     e = math.exp(-big)
     phi = (1.0 - e) / big if big > 1e-12 else 1.0 - 0.5 * big
@@ -288,15 +290,22 @@ def sweep(n_old, n_new, j0, j1, ja, jb, kb, dx, s0, s1, a0, a1, h, max_travel, f
     (f = f1, g = g1) takes the composed affine map of the sub-steps, common to all of them; a bin that
     stays in one quadratic tail of g (f = 0) decays by exp(-int g dt) in closed form (tail_decay).
     """
+    return sweep_at(n_old, n_new, 0, j0, j1, ja, jb, kb, dx, s0, s1, a0, a1, h, max_travel, f1, g1, g2, g3, eps)
+
+
+@njit(cache=True)
+def sweep_at(n_old, n_new, off, j0, j1, ja, jb, kb, dx, s0, s1, a0, a1, h, max_travel, f1, g1, g2, g3, eps):
+    """`sweep` on the bins n[off + j] of the whole z vectors (no array views)."""
     n_sub = max(1, int(math.ceil(abs(s1 - s0) / max_travel)))
     hs = h / n_sub
     ds = s1 - s0
     smin, smax = min(s0, s1), max(s0, s1)
     # the plateau map n -> pe n + pc over the whole step
     pe, pc = 1.0, 0.0
+    inv_sub = 1.0 / n_sub
     for i in range(n_sub):
-        th1 = (i + 0.5 - GAUSS) / n_sub
-        th2 = (i + 0.5 + GAUSS) / n_sub
+        th1 = (i + 0.5 - GAUSS) * inv_sub
+        th2 = (i + 0.5 + GAUSS) * inv_sub
         aa = a0 + th1 * (a1 - a0)
         ab = a0 + th2 * (a1 - a0)
         ka = f1 + g1
@@ -320,37 +329,121 @@ def sweep(n_old, n_new, j0, j1, ja, jb, kb, dx, s0, s1, a0, a1, h, max_travel, f
     if jl >= j0:
         fac, rat, q = tail_factors(kb + jl, -1, dx, s0, ds, h, g1, g2, g3, eps)
         for j in range(jl, j0 - 1, -1):
-            n = flush(n_old[j] * fac) if ja <= j <= jb else 0.0
+            n = flush(n_old[off + j] * fac) if ja <= j <= jb else 0.0
             fac *= rat
             rat *= q
-            n_new[j] = n
+            n_new[off + j] = n
             m0 += n
             m1 += (kb + j) * dx * n
     if jr <= j1:
         fac, rat, q = tail_factors(kb + jr, 1, dx, s0, ds, h, g1, g2, g3, eps)
         for j in range(jr, j1 + 1):
-            n = flush(n_old[j] * fac) if ja <= j <= jb else 0.0
+            n = flush(n_old[off + j] * fac) if ja <= j <= jb else 0.0
             fac *= rat
             rat *= q
-            n_new[j] = n
+            n_new[off + j] = n
             m0 += n
             m1 += (kb + j) * dx * n
     for j in range(max(j0, jl + 1), min(j1, jr - 1) + 1):
         xi = (kb + j) * dx
-        n = n_old[j] if ja <= j <= jb else 0.0
+        n = n_old[off + j] if ja <= j <= jb else 0.0
         xlo, xhi = xi + smin, xi + smax
         if eps > 0.0 and xlo >= eps and xhi <= 1.0 - eps:
             n = flush(pe * n + pc)
         else:
             for i in range(n_sub):
-                th1 = (i + 0.5 - GAUSS) / n_sub
-                th2 = (i + 0.5 + GAUSS) / n_sub
+                th1 = (i + 0.5 - GAUSS) * inv_sub
+                th2 = (i + 0.5 + GAUSS) * inv_sub
                 n = magnus_update(n, xi + s0 + th1 * ds, xi + s0 + th2 * ds, a0 + th1 * (a1 - a0),
                                   a0 + th2 * (a1 - a0), hs, f1, g1, g2, g3, eps)
-        n_new[j] = n
+        n_new[off + j] = n
         m0 += n
         m1 += xi * n
     return m0, m1
+
+
+@njit(cache=True)
+def end_sums(nv, off, j0, j1, kb, dx, s1, f1, g1, g2, g3, eps):
+    """Sums over window bins j0..j1 (n = nv[off + j], x = k dx + s1): F_0,1 = sum xi^j f, L_0,1 = sum xi^j (f + g) n,
+    sum g n, M_0,1 = sum xi^j n and max |n| (A.3 rates at the end positions).
+
+    The bins are walked in order through the five pieces of the rates (left tail, blend, plateau, blend, right
+    tail; the same comparisons as `rates_fused`), so only the blends evaluate a cosine and the tails and the plateau
+    take their constant or quadratic rates without a branch per bin; equal to summing `rates_fused` to rounding.
+    """
+    sf0 = sf1 = sl0 = sl1 = sd = sm0 = sm1 = nmax = 0.0
+    j = j0
+    if eps <= 0.0:                                  # unsmoothed rates: no blends, every bin through rates_fused
+        for j in range(j0, j1 + 1):
+            xi = (kb + j) * dx
+            n = nv[off + j]
+            f, g = rates_fused(xi + s1, f1, g1, g2, g3, eps)
+            sf0 += f
+            sf1 += xi * f
+            sl0 += (f + g) * n
+            sl1 += xi * (f + g) * n
+            sd += g * n
+            sm0 += n
+            sm1 += xi * n
+            nmax = max(nmax, abs(n))
+        return sf0, sf1, sl0, sl1, sd, sm0, sm1, nmax
+    t0 = t1 = 0.0                                   # sum g n and sum xi g n over both tails (f = 0 there)
+    while j <= j1:                                  # x < -eps: g = g2 (1 + (x + eps)^2)
+        xi = (kb + j) * dx
+        x = xi + s1
+        if x >= -eps:
+            break
+        d = x + eps
+        n = nv[off + j]
+        gn = g2 * (1.0 + d * d) * n
+        t0 += gn
+        t1 += xi * gn
+        sm0 += n
+        sm1 += xi * n
+        nmax = max(nmax, abs(n))
+        j += 1
+    pn = pxn = px = 0.0                             # the plateau eps <= x <= 1 - eps: sum n, sum xi n, sum xi
+    cnt = 0
+    while j <= j1:                                  # the two blends and the plateau
+        xi = (kb + j) * dx
+        x = xi + s1
+        if x >= 1.0 + eps:
+            break
+        n = nv[off + j]
+        if eps <= x <= 1.0 - eps:
+            pn += n
+            pxn += xi * n
+            px += xi
+            cnt += 1
+        else:
+            f, g = rates_fused(x, f1, g1, g2, g3, eps)
+            sf0 += f
+            sf1 += xi * f
+            sl0 += (f + g) * n
+            sl1 += xi * (f + g) * n
+            sd += g * n
+        sm0 += n
+        sm1 += xi * n
+        nmax = max(nmax, abs(n))
+        j += 1
+    while j <= j1:                                  # x >= 1 + eps: g = g3 (1 + (x - 1 - eps)^2)
+        xi = (kb + j) * dx
+        d = xi + s1 - 1.0 - eps
+        n = nv[off + j]
+        gn = g3 * (1.0 + d * d) * n
+        t0 += gn
+        t1 += xi * gn
+        sm0 += n
+        sm1 += xi * n
+        nmax = max(nmax, abs(n))
+        j += 1
+    k = f1 + g1
+    sf0 += cnt * f1
+    sf1 += f1 * px
+    sl0 += k * pn + t0
+    sl1 += k * pxn + t1
+    sd += g1 * pn + t0
+    return sf0, sf1, sl0, sl1, sd, sm0, sm1, nmax
 
 
 @njit(cache=True)
@@ -382,27 +475,15 @@ def muscle_advance(m, t0, t1, z, z_new, lmtc, q1, mp, cp, ip):
         j0, j1 = min(ja, lo0, lo1), max(jb, hi0, hi1)
         if j0 < 0 or j1 > wcap - 1:
             return ST_WINDOW_OVERFLOW
-        m0, m1 = sweep(z[b + NH:b + NH + wcap], z_new[b + NH:b + NH + wcap], j0, j1, ja, jb, kb, dx, s0, s1,
+        m0, m1 = sweep_at(z, z_new, b + NH, j0, j1, ja, jb, kb, dx, s0, s1,
                        a0, a1, h, cp[CP_TRAVEL], f1, g1, g2, g3, eps)
         A, B = ce_force_coefficients(kf, sf, lce_opt, lce_init, m0, m1)
         lce1 = solve_lce_closed(lmtc, A, B, lse0, kse, lpe0, kpe, lce1, z[b + H_LSE])
     s1 = sf * (lce1 - lce_init) / lce_opt
     a1 = q1 * force_length(lce1 / lce_opt, mp[m, P.MP_WIDTH], ip[P.IP_FL], mp[m, P.MP_FL_FLOOR])
     # rates at the end positions: the kinetic rates of the moments for the next step, and detachment
-    nmax = 0.0
-    sf0 = sf1 = sl0 = sl1 = sd = sm0 = sm1 = 0.0
-    for j in range(j0, j1 + 1):
-        xi = (kb + j) * dx
-        n = z_new[b + NH + j]
-        f, g = rates_fused(xi + s1, f1, g1, g2, g3, eps)
-        sf0 += f
-        sf1 += xi * f
-        sl0 += (f + g) * n
-        sl1 += xi * (f + g) * n
-        sd += g * n
-        sm0 += n
-        sm1 += xi * n
-        nmax = max(nmax, abs(n))
+    sf0, sf1, sl0, sl1, sd, sm0, sm1, nmax = end_sums(z_new, b + NH, j0, j1, kb, dx, s1, f1, g1, g2, g3, eps)
+    m0_end = sm0
     # leaving bins: outside the support and negligible, from both ends of the window
     lo1, hi1 = support_indices(s1, dx, eps, kb)
     thr = cp[CP_DROP] * nmax
@@ -444,7 +525,10 @@ def muscle_advance(m, t0, t1, z, z_new, lmtc, q1, mp, cp, ip):
     z_new[b + H_F0], z_new[b + H_F1], z_new[b + H_L0], z_new[b + H_L1] = sf0, sf1, sl0, sl1
     z_new[b + H_A] = a1
     z_new[b + H_D] = sd
-    z_new[b + H_DETACH] = z[b + H_DETACH] + 0.5 * h * (z[b + H_D] + sd) / cp[base + M_ISO]
+    # detachment over the step from the bins' balance: int sum g n dt = -dM0 + int (a F0 - sum f n) dt (A.2), the
+    # smooth attachment terms by the trapezoid rule (sum f n = L0 - D)
+    gain = 0.5 * h * ((z[b + H_A] * z[b + H_F0] - (z[b + H_L0] - z[b + H_D])) + (a1 * sf0 - (sl0 - sd)))
+    z_new[b + H_DETACH] = z[b + H_DETACH] + (z[b + H_M0] - m0_end + gain) / cp[base + M_ISO]
     z_new[b + H_DROP_N], z_new[b + H_DROP_XN], z_new[b + H_DROP_MAX] = drop_n, drop_xn, drop_max
     z_new[b + H_WMAX] = max(z[b + H_WMAX], width)
     z_new[b + H_AMAX] = max(z[b + H_AMAX], a1)
