@@ -49,6 +49,8 @@ import math
 import numba
 import numpy as np
 
+from .jit import NO_REFCOUNT
+
 __all__ = [
     "P_MIN", "P_MAX", "S2_MIN", "S2_MAX", "Q0_TINY",
     "blend_table", "source_moments", "gaussian_shape", "loss_moments", "moment_rates", "full_rates", "shape_rates",
@@ -114,7 +116,7 @@ def true_iso_moments(f1, g1, g2, g3, eps, nq=64):
 # njit kernels: the Gaussian closure and the moment right-hand sides
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, **NO_REFCOUNT)
 def _phi(t):
     """Standard normal density phi(t), 0 beyond |t| = 40."""
     if abs(t) >= _TCLIP:
@@ -122,14 +124,14 @@ def _phi(t):
     return _INV_SQRT2PI * math.exp(-0.5 * t * t)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, **NO_REFCOUNT)
 def _end(x, p, inv_s):
     """tau = (x - p)/s clipped to +-40, phi(tau) and the upper-tail mass erfc(tau/sqrt 2)/2 at a breakpoint x [h]."""
     t = max(min((x - p) * inv_s, _TCLIP), -_TCLIP)
     return t, _phi(t), 0.5 * math.erfc(t * (1.0 / _SQRT2))
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, **NO_REFCOUNT)
 def _std_moments(ta, pa, ca, tb, pb, cb):
     """M_k = int_ta^tb tau^k phi dtau, k = 0..4, from tau, phi and upper-tail mass at both ends (Zahalak 1981 app. A).
 
@@ -144,7 +146,7 @@ def _std_moments(ta, pa, ca, tb, pb, cb):
     return m0, m1, m2, m3, m4
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, **NO_REFCOUNT)
 def _raw_moments(m0, m1, m2, m3, m4, p, s):
     """J_k = int x^k N(x; p, s^2) dx over the same interval, k = 0..4: binomial expansion of (p + s tau)^k."""
     s2 = s * s
@@ -156,7 +158,7 @@ def _raw_moments(m0, m1, m2, m3, m4, p, s):
     return m0, j1, j2, j3, j4
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, **NO_REFCOUNT)
 def truncated_moments(alpha, beta, p, sigma):
     """J_k = int_alpha^beta x^k N(x; p, sigma^2) dx, k = 0..4 [h^k] (Zahalak 1981 app. A; docs/model.md §11.3, B.6).
 
@@ -168,7 +170,7 @@ def truncated_moments(alpha, beta, p, sigma):
     return _raw_moments(m0, m1, m2, m3, m4, p, sigma)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, **NO_REFCOUNT)
 def gaussian_shape(q0, q1, q2, s0, s1, s2):
     """Mean p [h] and variance sigma^2 [h^2] of the Gaussian closure, clamped (Zahalak 1981; docs/model.md §11.3).
 
@@ -186,13 +188,13 @@ def gaussian_shape(q0, q1, q2, s0, s1, s2):
     return p, var
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, **NO_REFCOUNT)
 def _tail(j_l, j_l1, j_l2, c):
     """int x^l (1 + (x - c)^2) N dx from the truncated moments J_l, J_(l+1), J_(l+2) (A.3 quadratic tails)."""
     return (1.0 + c * c) * j_l - 2.0 * c * j_l1 + j_l2
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, **NO_REFCOUNT)
 def loss_moments(q0, p, var, f1, g1, g2, g3, eps, tab, nq):
     """Losses Phi_l = int x^l (f + g) n dx (l = 0, 1, 2) and the detachment flux int g n dx of the Gaussian (A.2, A.3).
 
@@ -253,7 +255,7 @@ def loss_moments(q0, p, var, f1, g1, g2, g3, eps, tab, nq):
     return q0 * l0, q0 * l1, q0 * l2, q0 * d
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, **NO_REFCOUNT)
 def moment_rates(q0, q1, q2, a, s0, s1, s2, f1, g1, g2, g3, eps, tab, nq):
     """Kinetic parts a S_l - Phi_l of dQ_l/dt [h^l/s] and the detachment flux int g n dx (Zahalak 1981; A.2, A.4).
 
@@ -265,7 +267,7 @@ def moment_rates(q0, q1, q2, a, s0, s1, s2, f1, g1, g2, g3, eps, tab, nq):
     return a * s0 - l0, a * s1 - l1, a * s2 - l2, d
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, **NO_REFCOUNT)
 def full_rates(q, a, u, s, f1, g1, g2, g3, eps, tab, nq, out):
     """dQ/dt [h^l/s] of the three moments at source factor a and filament velocity u [h/s] into out (Zahalak 1981)."""
     k0, k1, k2, d = moment_rates(q[0], q[1], q[2], a, s[0], s[1], s[2], f1, g1, g2, g3, eps, tab, nq)
@@ -275,7 +277,7 @@ def full_rates(q, a, u, s, f1, g1, g2, g3, eps, tab, nq, out):
     return d
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, **NO_REFCOUNT)
 def shape_rates(lq0, p, lvar, a, s0, s1, s2, f1, g1, g2, g3, eps, tab, nq):
     """Kinetic rates of the shape state z = (ln Q0, p, ln sigma^2), K1 = a S1 - Phi1, int g n dx (docs/model.md §11.3).
 

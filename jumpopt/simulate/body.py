@@ -15,7 +15,23 @@ from ..model import activation as act, params as P
 from ..model.geometry import mtc_kinematics
 from ..model.skeleton import heel_moment
 from ..model.tendon import spring_force, spring_stiffness
-from .layout import NM, W_COMVX, W_COMVY, W_COMX, W_COMY, W_FX, W_FY, W_LMTC, W_MOM, W_Q, W_STIM, Y_GAMMA, Y_PHI, Y_PHID
+from .layout import (
+    NM,
+    NO_REFCOUNT,
+    W_COMVX,
+    W_COMVY,
+    W_COMX,
+    W_COMY,
+    W_FX,
+    W_FY,
+    W_LMTC,
+    W_MOM,
+    W_Q,
+    W_STIM,
+    Y_GAMMA,
+    Y_PHI,
+    Y_PHID,
+)
 
 
 @njit(cache=True)
@@ -24,7 +40,7 @@ def muscle_geometry(y, mp):
     return mtc_kinematics(y[Y_PHI:Y_PHI + 4], y[Y_PHID:Y_PHID + 4], mp)
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNT)
 def mtc_springs(lmtc, lce, mp, ip, m):
     """(F_SE, k_SE, F_PE, k_PE) of muscle m at CE length lce (N, N/m); PEE terms 0 when it is off; docs/model.md §4."""
     lse = lmtc - lce

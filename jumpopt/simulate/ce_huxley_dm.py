@@ -48,13 +48,13 @@ NB = 5
 W_DETACH, W_BALANCE = W_EXTRA, W_EXTRA + 6
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNT)
 def muscle_lcerel(m, y, z, mp, cp):
     """lcerel of muscle m (from its lce state)."""
     return y[int(cp[CP_MUS + MB * m + M_YOFF]) + B_LCE] / mp[m, P.MP_LCEOPT]
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNT)
 def muscle_rhs(m, t, y, z, lmtc, vmtc, q, mp, cp, ip, dy, w):
     """Muscle m at MTC length lmtc (m), velocity vmtc (m/s), active state q: its DM rates into dy; returns F_SE (N)."""
     f1, g1, g2, g3, eps, sf = cp[CP_F1], cp[CP_G1], cp[CP_G2], cp[CP_G3], cp[CP_EPS], cp[CP_SF]

@@ -70,7 +70,7 @@ def block(m, wcap):
     return 1 + m * (NH + wcap)
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNT)
 def balance_residual(lce, lmtc, A, B, lse0, kse, lpe0, kpe):
     """F_SE(lmtc - lce) - (A + B lce) - F_PE(lce) (N) and its derivative in lce (N/m)."""
     g = spring_force(lmtc - lce, lse0, kse) - (A + B * lce) - spring_force(lce, lpe0, kpe)
@@ -78,13 +78,13 @@ def balance_residual(lce, lmtc, A, B, lse0, kse, lpe0, kpe):
     return g, dg
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNT)
 def positive_root(a, b, c):
     """The root u >= 0 of a u^2 + b u - c = 0 for a >= 0, b > 0 or a > 0, c >= 0, in the cancellation-free form."""
     return 2.0 * c / (b + math.sqrt(b * b + 4.0 * a * c))
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNT)
 def solve_lce_closed(lmtc, A, B, lse0, kse, lpe0, kpe, guess, lse_prev):
     """CE length (m) with F_SE = F_CE + F_PE, F_CE = A + B lce (A.7), in closed form (D.4).
 
@@ -108,7 +108,7 @@ def solve_lce_closed(lmtc, A, B, lse0, kse, lpe0, kpe, guess, lse_prev):
     return solve_lce(lmtc, A, B, lse0, kse, lpe0, kpe, guess, lse_prev)
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNT)
 def solve_lce(lmtc, A, B, lse0, kse, lpe0, kpe, guess, lse_prev):
     """CE length (m) with F_SE = F_CE + F_PE by bracketing and safeguarded Newton; force-free: keep lse_prev."""
     g, dg = balance_residual(guess, lmtc, A, B, lse0, kse, lpe0, kpe)
@@ -156,20 +156,20 @@ def solve_lce(lmtc, A, B, lse0, kse, lpe0, kpe, guess, lse_prev):
     return x
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNT)
 def ce_force_coefficients(kf, sf, lce_opt, lce_init, m0, m1):
     """F_CE = A + B lce for moments M0 = sum n, M1 = sum xi n: A = k_f (M1 - sf lce_init M0/lce_opt), B = k_f sf M0/lce_opt."""
     B = kf * sf * m0 / lce_opt
     return kf * m1 - B * lce_init, B
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNT)
 def muscle_lcerel(m, y, z, mp, cp):
     """lcerel of muscle m (its CE length at the step start, in z)."""
     return z[block(m, int(cp[CP_WCAP])) + H_LCE] / mp[m, P.MP_LCEOPT]
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNT)
 def muscle_rhs(m, t, y, z, lmtc, vmtc, q, mp, cp, ip, dy, w):
     """Muscle m within a step: moments linear from the step start, lce algebraic; CE work rate, w; returns F_SE (N)."""
     wcap = int(cp[CP_WCAP])
@@ -215,19 +215,19 @@ def rhs(t, y, z, stim, sp, mp, cp, ip, dy, w, ws):
     compose_jump(muscle_lcerel, muscle_rhs, t, y, z, stim, sp, mp, cp, ip, dy, w, ws)
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNT)
 def flush(v):
     """Denormal-size values to 0 (they slow every flop ~100x)."""
     return v if abs(v) > 1e-200 else 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNT)
 def support_indices(shift, dx, eps, kb):
     """Window positions j (k = kb + j) whose bins lie in the support [-eps, 1 + eps] of f at this shift."""
     return int(math.floor((-eps - shift) / dx)) - kb, int(math.ceil((1.0 + eps - shift) / dx)) - kb
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNT)
 def magnus_update(n, xa, xb, aa, ab, hs, f1, g1, g2, g3, eps):
     """One bin over one sub-step: the two-point Magnus update with Gauss points at xa, xb (h), sources aa, ab (D.3)."""
     fa, ga = rates_fused(xa, f1, g1, g2, g3, eps)
@@ -243,7 +243,7 @@ def magnus_update(n, xa, xb, aa, ab, hs, f1, g1, g2, g3, eps):
     return flush(e * n + alpha * phi)
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNT)
 def tail_decay(x0, x1, h, g1, g2, g3, eps):
     """int g dt over a step on which the bin moves linearly from x0 to x1 (h) inside one quadratic tail (f = 0).
 
@@ -257,7 +257,7 @@ def tail_decay(x0, x1, h, g1, g2, g3, eps):
     return h * gs * (1.0 + (u0 * u0 + u0 * u1 + u1 * u1) / 3.0)
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNT)
 def tail_factors(k, step, dx, s0, ds, h, g1, g2, g3, eps):
     """exp(-E_k) for tail bin k (E = tail_decay), the ratio exp(E_k - E_(k+step)) and the ratio's own factor.
 
@@ -280,7 +280,7 @@ def tail_factors(k, step, dx, s0, ds, h, g1, g2, g3, eps):
     return fac, rat, math.exp(-2.0 * c * dx)
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNT)
 def sweep(n_old, n_new, j0, j1, ja, jb, kb, dx, s0, s1, a0, a1, h, max_travel, f1, g1, g2, g3, eps):
     """Advance window bins j0..j1 (k = kb + j) over a step along x = xi + s, s0 -> s1, a0 -> a1; returns (M0, M1).
 
@@ -293,7 +293,7 @@ def sweep(n_old, n_new, j0, j1, ja, jb, kb, dx, s0, s1, a0, a1, h, max_travel, f
     return sweep_at(n_old, n_new, 0, j0, j1, ja, jb, kb, dx, s0, s1, a0, a1, h, max_travel, f1, g1, g2, g3, eps)
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNT)
 def sweep_at(n_old, n_new, off, j0, j1, ja, jb, kb, dx, s0, s1, a0, a1, h, max_travel, f1, g1, g2, g3, eps):
     """`sweep` on the bins n[off + j] of the whole z vectors (no array views)."""
     n_sub = max(1, int(math.ceil(abs(s1 - s0) / max_travel)))
@@ -362,7 +362,7 @@ def sweep_at(n_old, n_new, off, j0, j1, ja, jb, kb, dx, s0, s1, a0, a1, h, max_t
     return m0, m1
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNT)
 def end_sums(nv, off, j0, j1, kb, dx, s1, f1, g1, g2, g3, eps):
     """Sums over window bins j0..j1 (n = nv[off + j], x = k dx + s1): F_0,1 = sum xi^j f, L_0,1 = sum xi^j (f + g) n,
     sum g n, M_0,1 = sum xi^j n and max |n| (A.3 rates at the end positions).
@@ -446,7 +446,7 @@ def end_sums(nv, off, j0, j1, kb, dx, s1, f1, g1, g2, g3, eps):
     return sf0, sf1, sl0, sl1, sd, sm0, sm1, nmax
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNT)
 def muscle_advance(m, t0, t1, z, z_new, lmtc, q1, mp, cp, ip):
     """Muscle m over an accepted step to MTC length lmtc (m) with active state q1: exact bin update, lce, window."""
     f1, g1, g2, g3, eps, sf, dx = cp[CP_F1], cp[CP_G1], cp[CP_G2], cp[CP_G3], cp[CP_EPS], cp[CP_SF], cp[CP_DX]
@@ -513,8 +513,9 @@ def muscle_advance(m, t0, t1, z, z_new, lmtc, q1, mp, cp, ip):
     if j0 < margin or j1 > wcap - 1 - margin:          # re-centre the window in its buffer
         start = (wcap - width) // 2
         shift_j = start - j0
-        tmp = z_new[b + NH + j0:b + NH + j1 + 1].copy()
-        z_new[b + NH + start:b + NH + start + width] = tmp
+        order = range(width) if shift_j < 0 else range(width - 1, -1, -1)   # overlapping move, in place
+        for k in order:
+            z_new[b + NH + start + k] = z_new[b + NH + j0 + k]
         kb -= shift_j
         j0 += shift_j
         j1 += shift_j

@@ -91,8 +91,6 @@ RHS_SIG = types.void(f8, V, V, V, V, M2, V, IV, V, V, V)
 # advance(t0, y0, t1, y1, z, z_new, stim, sp, mp, cp, ip) -> status: exact update of z over an accepted step
 ADVANCE_SIG = i8(f8, V, f8, V, V, V, V, V, M2, V, IV)
 RHS_TYPE = types.FunctionType(RHS_SIG)
-# Numba option of the hot functions that allocate nothing: compiled without the runtime's reference counting
-# (every array argument and every array bound inside an inlined helper costs an atomic increment and decrement
-# otherwise: ~55 pairs per Hill rhs call; docs/model.md §8). Such a function may not allocate.
-NO_REFCOUNT = {"_nrt": False}
+from ..model.jit import NO_REFCOUNT  # noqa: E402,F401  (re-exported: the kernels' option, docs/model.md §8)
+
 ADVANCE_TYPE = types.FunctionType(ADVANCE_SIG)
