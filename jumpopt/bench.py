@@ -61,7 +61,7 @@ def _config(name: str):
 
 
 def time_model(name: str, repeats: int) -> dict:
-    """ms per jump (median), steps, rhs calls, us per rhs and x real time of one model on P1."""
+    """ms per jump (median, and the best run: a lower bound on a shared machine), steps, rhs calls, us per rhs, x real time."""
     from .simulate import Simulator
     sim = Simulator(_config(name))
     res = sim.run(P1, record=False)
@@ -73,7 +73,8 @@ def time_model(name: str, repeats: int) -> dict:
         times.append(time.perf_counter() - t0)
         cpu.append(time.process_time() - c0)
     sec = float(np.median(times))
-    return {"ms_per_jump": 1e3 * sec, "cpu_ms_per_jump": 1e3 * float(np.median(cpu)), "steps": int(res.n_steps),
+    return {"ms_per_jump": 1e3 * sec, "ms_per_jump_best": 1e3 * min(times), "cpu_ms_per_jump": 1e3 * float(np.median(cpu)),
+            "steps": int(res.n_steps),
             "rhs": int(res.n_rhs),
             "us_per_rhs": 1e6 * sec / max(int(res.n_rhs), 1), "x_real_time": float(res.pushoff_from_switch) / sec,
             "status": str(res.status), "height": float(res.height), "takeoff_time": float(res.takeoff_time),
@@ -182,10 +183,12 @@ def format_report(r: dict) -> str:
     m = r["machine"]
     lines = [f"machine: {m['machine']} {m['cores']} cores, Python {m['python']}, load average {m['load_average_1min']:.2f} "
              f"before / {m['load_average_1min_after']:.2f} after; pattern P1, medians",
-             f"{'model':14s} {'ms/jump':>10s} {'steps':>8s} {'rhs':>8s} {'us/rhs':>9s} {'x real time':>12s} {'x Hill ad.':>10s}"]
+             f"{'model':14s} {'ms/jump':>10s} {'best':>9s} {'steps':>8s} {'rhs':>8s} {'us/rhs':>9s} {'x real time':>12s} "
+             f"{'x Hill ad.':>10s}"]
     for name, x in r["models"].items():
         xh = f"{x['x_hill_adaptive']:.2f}" if x["x_hill_adaptive"] else "-"
-        lines.append(f"{name:14s} {x['ms_per_jump']:10.3f} {x['steps']:8d} {x['rhs']:8d} {x['us_per_rhs']:9.3f} "
+        best = f"{x['ms_per_jump_best']:9.3f}" if "ms_per_jump_best" in x else f"{'-':>9s}"
+        lines.append(f"{name:14s} {x['ms_per_jump']:10.3f} {best} {x['steps']:8d} {x['rhs']:8d} {x['us_per_rhs']:9.3f} "
                      f"{x['x_real_time']:12.3f} {xh:>10s}")
     if "ga" in r:
         g = r["ga"]
