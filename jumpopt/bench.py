@@ -5,7 +5,8 @@ same module times any version of jumpopt. Per model: pattern P1 (docs/model.md Â
 runs after a warm-up (the reference solver: one run). GA throughput: configs/hill.toml (a start at rest), a fixed
 mix of 200 near-optimal patterns (P2 with 5 ms Gaussian jitter) and 200 random ones on [0, 0.5]^6 (seed 0),
 simulations per second through the process pool on 1 and 2 workers; mix_cost_ratio = mean in-process time of
-a simulation of the mix / time of the good jump P2. Compile time: a fresh process with an empty Numba cache.
+a simulation of the mix (best of the passes) / time of the good jump P2 (median, timed after every 10th item).
+Compile time: a fresh process with an empty Numba cache.
 """
 from __future__ import annotations
 
@@ -99,8 +100,17 @@ def ga_throughput(n: int, repeats: int, workers=(1, 2)) -> dict:
     items = ga_mix(n)
     sim = Simulator(config)
     sim.run(P2, record=False)
-    good = float(np.median([_timed(sim, P2) for _ in range(max(repeats, 5))]))
-    costs = np.array([[_timed(sim, T) for T in items] for _ in range(max(1, repeats // 3))]).min(axis=0)
+    # the good jump is timed between the mix's items, so a change of the machine's speed during the passes cancels
+    costs, goods = [], []
+    for _ in range(max(1, repeats // 3)):
+        row = []
+        for i, T in enumerate(items):
+            row.append(_timed(sim, T))
+            if i % 10 == 0:
+                goods.append(_timed(sim, P2))
+        costs.append(row)
+    costs = np.array(costs).min(axis=0)
+    good = float(np.median(goods))
     statuses: dict = {}
     for T in items:
         s = str(sim.run(T, record=False).status)
