@@ -4,8 +4,8 @@ Muscle geometry from the skeleton state, activation, and the skeleton's response
 (joint moments, heel contact, segment accelerations, COM and toe reaction); docs/model.md §2-§6.
 `compose_jump` is the jump's rhs built from a CE model's per-muscle functions (docs/model.md §10): every
 ce_*.py kernel is that one call, inlined at Numba-IR level (so the CE's functions are direct calls and the
-kernel stays cacheable). The rhs allocates one flat scratch vector per call (no views) and nothing else; the
-helpers are inline="always", so a kernel's rhs is one function (docs/model.md §8).
+kernel stays cacheable). The rhs allocates nothing: it works in the caller's flat scratch vector ws (no views), and
+the helpers are inline="always", so a kernel's rhs is one function (docs/model.md §8).
 """
 import math
 

@@ -22,11 +22,13 @@ times are given relative to t_off, the state is held (exactly at rest) until the
 (trajectory rows, t_stop, motion onset) is absolute; the Simulator uses this for a start at rest (docs/model.md §8).
 A stall (max_steps or h < h_min) ends as ST_STEP_CAP.
 
-One driver (docs/model.md §8): `Run` (start, commit, record, snapshot, finish) is shared by both methods, which
+One driver (docs/model.md §8): the `run_*` helpers (start, commit, record, snapshot, finish) are shared by both methods, which
 only add their step (scipy's OdeSolver.step / _step_impl split); the method is picked by name from METHODS.
 Kernel call: kernel(rhs, advance, model = (sp, mp, cp, ip), y, z, t_switch, stim0, opts, iopts, rec, snap, info);
 y and z hold the initial state on entry and the state at the stop on return; iopts ends with the indices of the
-ODE states copied into the snapshot rows.
+ODE states copied into the snapshot rows. A kernel allocates one `Work` of buffers and the rhs scratch and runs its
+step loop (`heun_steps`, `dopri5_steps`), which, like every rhs, is compiled without reference counting
+(model.jit.NO_REFCOUNT) and allocates nothing.
 """
 import math
 from typing import NamedTuple
@@ -75,7 +77,7 @@ N_INFO = INFO.size
 REC_COLS = 1 + N_SHARED + NW         # trajectory row: t, the shared states, w
 
 EV_NONE, EV_TAKEOFF, EV_GUARD = 0, 1, 2
-# the driver's own counters (Run.cnt) and clocks (Run.clk)
+# the driver's own counters (Work.cnt) and clocks (Work.clk)
 C_REC, C_SNAP, C_RHS, C_ACC, C_REJ, C_STATUS, C_EVENT = range(7)
 K_T_MOTION, K_Y_LAST, K_T_STOP = range(3)
 
@@ -115,6 +117,8 @@ def new_work(y_io, z_io, n_switch):
 def run_model(model):
     """The model tuple of the step loops: (sp, mp, cp, ip) and the rhs scratch (body.N_WS floats)."""
     return (model[0], model[1], model[2], model[3], np.zeros(N_WS))
+
+
 INTEGRATOR_SIG = types.int64(RHS_TYPE, ADVANCE_TYPE, MODEL, V, V, V, V, V, IV, M2, M2, V)
 
 

@@ -12,6 +12,8 @@ from __future__ import annotations
 
 from numba import types
 
+from ..model.jit import NO_REFCOUNT  # noqa: F401  (re-exported: the kernels' option, docs/model.md §8)
+
 
 class Layout:
     """Named fields of a flat array: (name, size) in order; `size` may be 1 (a scalar field) or a block."""
@@ -91,6 +93,4 @@ RHS_SIG = types.void(f8, V, V, V, V, M2, V, IV, V, V, V)
 # advance(t0, y0, t1, y1, z, z_new, stim, sp, mp, cp, ip) -> status: exact update of z over an accepted step
 ADVANCE_SIG = i8(f8, V, f8, V, V, V, V, V, M2, V, IV)
 RHS_TYPE = types.FunctionType(RHS_SIG)
-from ..model.jit import NO_REFCOUNT  # noqa: E402,F401  (re-exported: the kernels' option, docs/model.md §8)
-
 ADVANCE_TYPE = types.FunctionType(ADVANCE_SIG)
