@@ -1,0 +1,73 @@
+"""The kernels' contract with the runtime (docs/model.md §8): step loops that allocate nothing, a finiteness check
+that sees every NaN and inf, and kernels compiled for INTEGRATOR_SIG only."""
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from jumpopt.config import load_config
+from jumpopt.simulate import Simulator, integrators as I
+
+ROOT = Path(__file__).resolve().parents[1]
+
+ALLOCATIONS = """
+import json, sys
+from numba.core.runtime import rtsys
+from jumpopt.bench import P1, P2
+from jumpopt.config import load_config, with_overrides
+from jumpopt.simulate import Simulator
+out = {}
+for method in ("adaptive", "heun"):
+    sim = Simulator(with_overrides(load_config(sys.argv[1]), {"integrator.method": method}))
+    sim.run(P1, record=False)
+    for name, T in (("P1", P1), ("P2", P2)):
+        a = rtsys.get_allocation_stats().alloc
+        r = sim.run(T, record=False)
+        out[f"{method} {name}"] = [rtsys.get_allocation_stats().alloc - a, r.n_steps]
+print(json.dumps(out))
+"""
+
+
+def test_hill_step_loop_allocates_nothing():
+    """Numba allocations per Hill jump (NRT statistics): a constant set of buffers, however many steps are taken.
+
+    Before the step loops and the rhs were allocation-free, a jump on P1 made 1,497 allocations (one per rhs call).
+    """
+    env = dict(os.environ, NUMBA_NRT_STATS="1")
+    res = subprocess.run([sys.executable, "-c", ALLOCATIONS, str(ROOT / "configs" / "hill.toml")], env=env,
+                         capture_output=True, text=True, check=True)
+    counts = json.loads(res.stdout.strip().splitlines()[-1])
+    for method in ("adaptive", "heun"):
+        (a1, s1), (a2, s2) = counts[f"{method} P1"], counts[f"{method} P2"]
+        assert s1 != s2                       # two different numbers of steps ...
+        assert a1 == a2 <= 30                 # ... the same few allocations (the buffers of one integration)
+    assert counts["heun P1"][1] > 100 * counts["heun P1"][0]
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+@pytest.mark.parametrize("where", [0, 1, 517, 999])
+def test_all_finite_sum_sees_every_non_finite_entry(bad, where):
+    """The vectorised check (reassociated sum of 0 x v) is False for a NaN or inf anywhere, True otherwise."""
+    v = np.linspace(-1e300, 1e300, 1000)
+    assert I.all_finite_sum(v)
+    v[where] = bad
+    assert not I.all_finite_sum(v)
+
+
+def test_kernel_refuses_other_argument_types():
+    """A kernel is compiled for INTEGRATOR_SIG only: switch times in float32 are an error, not a silent new compile."""
+    sim = Simulator(load_config(ROOT / "configs" / "hill.toml"))
+    res = sim.run(None, record=False)
+    assert res.status.name == "OK"
+    model = (sim.arrays.sp, sim.mp.copy(), sim.setup.cp, sim.arrays.ip)
+    args = [sim.rhs, sim.advance, model, sim.y0.copy(), sim.setup.z.copy(), np.zeros(6), sim.init.stim0,
+            sim._options(0.5, False), sim.iopts, np.zeros((1, I.REC_COLS)), np.zeros((1, 1)), np.zeros(I.N_INFO)]
+    n_overloads = len(sim.kernel.overloads)
+    args[5] = np.zeros(6, dtype=np.float32)
+    with pytest.raises(TypeError):
+        sim.kernel(*args)
+    assert len(sim.kernel.overloads) == n_overloads == 1
