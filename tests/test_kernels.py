@@ -71,3 +71,24 @@ def test_kernel_refuses_other_argument_types():
     with pytest.raises(TypeError):
         sim.kernel(*args)
     assert len(sim.kernel.overloads) == n_overloads == 1
+
+
+def test_entry_point_runs_equal_dispatcher_runs():
+    """Runs after the first call the compiled entry point: the same bits as the type-checked first run, and a
+    result's state arrays are its own (a later run does not overwrite them)."""
+    from jumpopt.bench import P1, P2
+    config = load_config(ROOT / "configs" / "hill.toml")
+    sim = Simulator(config)
+    first = sim.run(P1, record=False)                 # through the dispatcher
+    assert sim.entry is not None
+    kept = first.state["y"].copy()
+    other = sim.run(P2, record=False)                 # through the entry point, another pattern
+    again = sim.run(P1, record=False)
+    fresh = Simulator(config).run(P1, record=False)
+    for r in (again, fresh):
+        assert (r.height, r.takeoff_time, r.n_steps, r.n_rhs) == (first.height, first.takeoff_time, first.n_steps,
+                                                                  first.n_rhs)
+        np.testing.assert_array_equal(r.state["y"], kept)
+    np.testing.assert_array_equal(first.state["y"], kept)
+    assert other.height != first.height
+    np.testing.assert_array_equal(first.state["phi"], kept[:4])

@@ -42,6 +42,7 @@ class Simulator:
         self.kernel = self.method.compiled()
         self.rhs = I.first_class(self.ce.rhs, L.RHS_SIG)
         self.advance = I.first_class(self.ce.advance, L.ADVANCE_SIG)
+        self.entry = None       # the kernel's compiled entry point, once the first run has checked the argument types
         y0 = np.zeros(L.N_SHARED + self.setup.y_ce.size)
         y0[L.Y_PHI:L.Y_PHI + 4] = self.init.phi
         y0[L.Y_PHID:L.Y_PHID + 4] = self.init.phid
@@ -61,6 +62,8 @@ class Simulator:
         self.record_dt = ic.record_dt
         if self.method.fixed_step and ic.record_dt > 0:
             self.record_dt = max(1, round(ic.record_dt / ic.dt)) * ic.dt   # rows land on steps
+        self.opts = self._options(0.0, False)
+        self.model = (self.arrays.sp, self.mp, self.setup.cp, self.arrays.ip)
 
     def _options(self, t_max: float, record: bool, t_off: float = 0.0) -> np.ndarray:
         """The float option vector of the integrators."""
@@ -91,8 +94,7 @@ class Simulator:
         n_rec = int(t_max / self.record_dt) + 3 if record else 0
         rec = np.zeros((max(n_rec, 1), I.REC_COLS))
         self.iopts[I.IO_MAX_REC] = n_rec
-        mp = self.mp.copy()
-        mp[:, MP_SWITCH] = T
+        self.mp[:, MP_SWITCH] = T
         y_out = self.y0.copy()                # the initial state in, the state at the stop out
         z_out = self.setup.z.copy()
         info = np.zeros(I.N_INFO)
@@ -103,9 +105,20 @@ class Simulator:
         self.iopts[I.IO_MAX_SNAP] = n_snap
         snap = np.zeros((max(n_snap, 1), 1 + self.setup.snap_idx.size))
         t_off, T_kernel = (rest_clock(T) if self.hold_rest else (0.0, T))
-        model = (self.arrays.sp, mp, self.setup.cp, self.arrays.ip)
-        self.kernel(self.rhs, self.advance, model, y_out, z_out, np.ascontiguousarray(T_kernel, float),
-                           self.init.stim0, self._options(t_max - t_off, record, t_off), self.iopts, rec, snap, info)
+        opts = self.opts.copy()
+        opts[I.O_T_MAX] = t_max - t_off
+        opts[I.O_RECORD_DT] = self.record_dt if record else 0.0
+        opts[I.O_T_OFF] = t_off
+        args = (self.rhs, self.advance, self.model, y_out, z_out, np.ascontiguousarray(T_kernel, float),
+                self.init.stim0, opts, self.iopts, rec, snap, info)
+        if self.entry is None:
+            # the dispatcher checks the argument types once (a TypeError for anything but INTEGRATOR_SIG); every later
+            # run builds the same types, so it calls the compiled entry point and skips the per-call type
+            # resolution (about 50 us per run, docs/model.md §8)
+            self.kernel(*args)
+            self.entry = self.kernel.overloads[I.INTEGRATOR_SIG.args].entry_point
+        else:
+            self.entry(*args)
         result = self._result(T, info, y_out, z_out, rec if record else None)
         if n_snap and self.ce.snapshots is not None:
             result = dataclasses.replace(result, snapshots=self.ce.snapshots(snap[:int(info[I.I_N_SNAP])], self.setup))
@@ -126,8 +139,9 @@ class Simulator:
         if not np.isfinite(height):
             height = float(info[I.I_Y_LAST]) if np.isfinite(info[I.I_Y_LAST]) else 0.0
         t_motion = float(info[I.I_T_MOTION])
-        state = {"phi": y[L.Y_PHI:L.Y_PHI + 4].copy(), "phid": y[L.Y_PHID:L.Y_PHID + 4].copy(),
-                 "gamma": y[L.Y_GAMMA:L.Y_GAMMA + 6].copy(), "y": y.copy(), "z": z.copy()}
+        # y and z are this run's own output arrays: the state holds them and views of them, no copies
+        state = {"phi": y[L.Y_PHI:L.Y_PHI + 4], "phid": y[L.Y_PHID:L.Y_PHID + 4],
+                 "gamma": y[L.Y_GAMMA:L.Y_GAMMA + 6], "y": y, "z": z}
         extras = self.ce.summarize(y, z, self.setup) if self.ce.summarize else {}
         traj = None
         if rec is not None:
