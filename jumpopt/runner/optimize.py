@@ -163,15 +163,16 @@ class _Logger:
         cols = {"generation": np.full(len(keys), g, dtype=np.int64), "index": np.arange(len(keys), dtype=np.int64),
                 "genome": keys}
         for j, c in enumerate(SWITCH_COLUMNS):
-            cols[c] = report.x[:, j]
-        cols["fitness"] = report.fitness
+            cols[c] = report.x[:, j].copy()
+        cols["fitness"] = np.array(report.fitness, dtype=np.float64)
         for c in DIAGNOSTICS:
             cols[c] = [self.diag[k][c] for k in keys]
         cols["cache_hit"] = report.cache_hit.astype(bool)
         cols["seconds"] = seconds
         cols["worker"] = worker
-        frame = pd.DataFrame(cols, columns=list(EVALUATION_COLUMNS + TIMING_COLUMNS))
-        self.writer.submit(self.rd.write_generation, g, frame)
+        # the frames are built in the writer thread, beside the next generation's simulations (the columns are
+        # copies: nothing the optimiser does later changes them)
+        self.writer.submit(self._write_generation, g, cols)
 
         now = time.perf_counter()
         f = report.fitness
@@ -183,14 +184,21 @@ class _Logger:
             "wall_seconds": now - self.t_last})
         self.t_last = now
         self.new_simulations += report.new_evaluations
-        self.writer.submit(self.rd.write_generations,
-                           pd.DataFrame(self.gens, columns=list(GENERATION_COLUMNS + GENERATION_TIMING_COLUMNS)))
+        self.writer.submit(self._write_generations, list(self.gens))
         self.writer.submit(self.rd.write_checkpoint, self.checkpoint(report.ga, report.state))
         self.writer.submit(self.rd.write_best, self.best(report.ga, report.state))
         if self.bar is not None:
             self.bar.set_postfix_str(f"gen {g}  best {report.best.fitness:.5f} m  "
                                      f"{self.new_simulations / max(now - self.t0, 1e-9):.0f} sim/s", refresh=False)
             self.bar.update(report.new_evaluations if self.bar.unit == "sim" else 1)
+
+    def _write_generation(self, g: int, cols: dict) -> None:
+        """evaluations/gen_g.parquet from its columns (in the writer thread)."""
+        self.rd.write_generation(g, pd.DataFrame(cols, columns=list(EVALUATION_COLUMNS + TIMING_COLUMNS)))
+
+    def _write_generations(self, rows: list) -> None:
+        """generations.parquet from the summary rows so far (in the writer thread)."""
+        self.rd.write_generations(pd.DataFrame(rows, columns=list(GENERATION_COLUMNS + GENERATION_TIMING_COLUMNS)))
 
     def checkpoint(self, ga, state) -> dict:
         """The checkpoint data: GA state, controller state (memo in the logs) and the memo size."""
