@@ -288,7 +288,7 @@ class RunConfig:
     workers: int = 0                  # processes or Dask workers to start; 0: os.cpu_count()
     scheduler: str = ""               # Dask scheduler address (e.g. "tcp://host:8786"); "": a LocalCluster
     connect_timeout: float = 10.0     # s, to reach the Dask scheduler
-    chunksize: int = 0                # simulations per task; 0: about 4 tasks per worker and generation
+    chunksize: int = 0                # simulations per task; 0: about 8 tasks per worker and generation
     retries: int = 3                  # resubmissions of a generation's lost tasks after a worker dies
     progress: bool = True             # tqdm progress bar on stderr
     memory_limit_gb: float | None = None  # GiB the config may need (jumpopt.memory); None: half the machine's

@@ -53,7 +53,7 @@ def test_pool_keeps_submission_order_and_warms_parent_first(tmp_path):
     assert warmed[0] == os.getpid() and pids <= set(warmed[1:])
     assert SerialPool(Slow(3)).map([2, 0, 1]) == [(2, os.getpid()), (0, os.getpid()), (1, os.getpid())]
     assert SerialPool(Slow(1)).chunk_size(100) == 100                    # serial: one task per batch
-    assert Pool(Slow(1), SerialExecutor(), workers=2).chunk_size(100) == 13   # about 4 tasks per worker
+    assert Pool(Slow(1), SerialExecutor(), workers=2).chunk_size(100) == 7    # about 8 tasks per worker
 
 
 def test_same_seed_same_run_on_every_executor(reference):

@@ -6,7 +6,8 @@ and the results come back in submission order whatever finished first. Three kin
 
 - `SerialPool`: runs in the calling process (`SerialExecutor`, a synchronous Executor).
 - `ProcessPool`: a `ProcessPoolExecutor` (spawned workers, started with SIGINT blocked, so Ctrl-C
-  is the parent's alone from the first instruction of a worker on). The callable's optional ``warm()``
+  is the parent's alone from the first instruction of a worker on). The callable travels once, to each
+  worker's initializer, and a task carries only its chunk. Its optional ``warm()``
   runs once in the parent before the pool starts (so the Numba cache is compiled once, not raced
   by the workers) and then in each worker's initializer (which loads it). A worker that dies
   (`BrokenProcessPool`) costs only a new pool: the chunks not yet returned are resubmitted, up to
@@ -42,6 +43,14 @@ def _apply(fn, chunk):
     return [fn(item) for item in chunk]
 
 
+_WORKER_FN = None     # in a ProcessPool worker: the callable its initializer received
+
+
+def _apply_worker_fn(chunk):
+    """One ProcessPool task: the worker's own fn over a chunk (fn travels once, with the initializer)."""
+    return [_WORKER_FN(item) for item in chunk]
+
+
 def _warm(fn) -> None:
     """Call fn.warm() when fn has one (builds and compiles what a worker needs)."""
     warm = getattr(fn, "warm", None)
@@ -50,8 +59,10 @@ def _warm(fn) -> None:
 
 
 def _worker_init(fn) -> None:
-    """Process-pool initializer: leave Ctrl-C to the parent, then warm fn."""
+    """Process-pool initializer: leave Ctrl-C to the parent, keep fn for the tasks, then warm it."""
+    global _WORKER_FN
     signal.signal(signal.SIGINT, signal.SIG_IGN)   # also drops a SIGINT pending since the spawn
+    _WORKER_FN = fn
     _warm(fn)
 
 
@@ -95,7 +106,7 @@ class Pool:
 
     fn : picklable callable of one item (and optionally ``warm()``).
     executor : the Executor; workers : how many tasks run at once (sets the automatic chunk size).
-    chunksize : items per task; 0 = ceil(n / (4 workers)) for a batch of n.
+    chunksize : items per task; 0 = ceil(n / (8 workers)) for a batch of n.
     retries : resubmissions of lost chunks per batch before `ExecutorError`.
     """
 
@@ -112,7 +123,10 @@ class Pool:
 
     def chunk_size(self, n: int) -> int:
         """Items per task for a batch of n."""
-        return self.chunksize if self.chunksize > 0 else max(1, math.ceil(n / (4 * self.workers)))
+        # about 8 tasks per worker: a batch's last task then holds few items, so the workers finish together
+        # (a GA mix with a few 50 ms stalls: 2-worker speed-up 1.89 with 4 tasks per worker, 1.98 with 8, from its
+        # rhs counts; docs/model.md §8)
+        return self.chunksize if self.chunksize > 0 else max(1, math.ceil(n / (8 * self.workers)))
 
     def map(self, items) -> list:
         """fn(item) for every item, in order; lost chunks are resubmitted."""
@@ -194,9 +208,10 @@ class ProcessPool(Pool):
                                       initializer=_worker_init, initargs=(self.fn,))
 
     def _submit(self, chunk) -> cf.Future:
-        """One task; SIGINT is blocked meanwhile, since submit may spawn a worker (and its manager thread)."""
+        """One task (the chunk alone: fn is the worker's); SIGINT is blocked meanwhile, since submit may spawn a
+        worker (and its manager thread)."""
         with _sigint_blocked():
-            return super()._submit(chunk)
+            return self.executor.submit(_apply_worker_fn, chunk)
 
     def restart(self) -> None:
         """Drop the broken pool and start a new one."""
