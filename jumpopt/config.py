@@ -150,6 +150,7 @@ class IntegratorConfig:
     hold_rest: bool = True            # adaptive, start at rest (docs/model.md §7): held exactly until the first switch
     h0: float = 1e-5                  # s, adaptive: first step at t = 0 and after every switch time (docs/model.md §8)
     pi_beta: float = 0.0              # adaptive: PI step control exponent (0: I control; 0.04 fails the 1e-6 rad trajectory gate)
+    stiff_phase: bool = True          # adaptive, Hill CE: a Rosenbrock-W step in stiff phases (docs/model.md §8)
 
     def validate(self, p: str) -> None:
         """Check choices and ranges."""
@@ -164,6 +165,8 @@ class IntegratorConfig:
             raise ConfigError(f"{p}.lcerel_min/lcerel_max: expected 0 < lcerel_min < 1 < lcerel_max")
         if self.dt > 1e-2:
             raise ConfigError(f"{p}.dt: expected at most 0.01 s, got {self.dt!r}")
+        if not isinstance(self.stiff_phase, bool):
+            raise ConfigError(f"{p}.stiff_phase: expected true or false, got {self.stiff_phase!r}")
         if not 0.0 <= self.pi_beta <= 0.1:
             raise ConfigError(f"{p}.pi_beta: expected a number in [0, 0.1], got {self.pi_beta!r}")
 

@@ -43,7 +43,7 @@ def test_layout_accessors():
 def test_integrator_vectors_have_no_unused_fields():
     """Every option/info field has a distinct slot; the method registry matches the config's choices."""
     assert len(set(I.OPTS.offset.values())) == I.N_OPTS == len(I.OPTS.fields)
-    assert I.INFO.size == 11 and I.IOPTS.size == 6
+    assert I.INFO.size == 11 and I.IOPTS.size == 7
     assert set(I.METHODS) == {"adaptive", "heun"}
     assert I.METHODS["heun"].fixed_step and not I.METHODS["adaptive"].fixed_step
 

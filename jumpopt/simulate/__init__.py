@@ -57,6 +57,7 @@ class Simulator:
         self.iopts[I.IO_TAKEOFF] = int(ic.takeoff_detection)
         self.iopts[I.IO_MAX_STEPS] = ic.max_steps
         self.iopts[I.IO_SNAP_EVERY] = self.setup.snap_every
+        self.iopts[I.IO_STIFF_BLOCK] = L.NM if (ic.stiff_phase and config.model.muscle == "hill") else 0  # §8
         self.hold_rest = not self.method.fixed_step and ic.hold_rest and is_static(config)
         self.record_dt = ic.record_dt
         if self.method.fixed_step and ic.record_dt > 0:

@@ -56,6 +56,9 @@ from .layout import (
     W_COMY,
     W_FY,
     W_LCEREL,
+    Y_CE,
+    Y_GAMMA,
+    Y_PHI,
     Layout,
     V,
 )
@@ -63,13 +66,15 @@ from .layout import (
 # the integrators' vectors, each from one list of fields (docs/model.md §8)
 OPTS = Layout("opts", [(f, 1) for f in ("dt", "t_max", "record_dt", "lcerel_min", "lcerel_max", "motion", "rtol", "atol",
                                         "h_min", "h0", "h_max", "t_off", "pi_beta")])
-IOPTS = Layout("iopts", [(f, 1) for f in ("switch_mode", "takeoff", "max_steps", "max_rec", "snap_every", "max_snap")])
+IOPTS = Layout("iopts", [(f, 1) for f in ("switch_mode", "takeoff", "max_steps", "max_rec", "snap_every", "max_snap",
+                                          "stiff_block")])
 INFO = Layout("info", [(f, 1) for f in ("status", "t_stop", "n_steps", "n_rejected", "n_rhs", "t_motion", "y_last",
                                         "n_rec", "comy", "comvy", "n_snap")])
 (O_DT, O_T_MAX, O_RECORD_DT, O_LCEREL_MIN, O_LCEREL_MAX, O_MOTION, O_RTOL, O_ATOL, O_H_MIN, O_H0, O_H_MAX,
  O_T_OFF, O_PI_BETA) = (OPTS[f] for f, _ in OPTS.fields)
 N_OPTS = OPTS.size
-IO_SWITCH_MODE, IO_TAKEOFF, IO_MAX_STEPS, IO_MAX_REC, IO_SNAP_EVERY, IO_MAX_SNAP = (IOPTS[f] for f, _ in IOPTS.fields)
+(IO_SWITCH_MODE, IO_TAKEOFF, IO_MAX_STEPS, IO_MAX_REC, IO_SNAP_EVERY, IO_MAX_SNAP,
+ IO_STIFF_BLOCK) = (IOPTS[f] for f, _ in IOPTS.fields)
 N_IOPTS = IOPTS.size                 # the snapshot indices follow
 (I_STATUS, I_T_STOP, I_N_STEPS, I_N_REJECTED, I_N_RHS, I_T_MOTION, I_Y_LAST, I_N_REC, I_COMY, I_COMVY,
  I_N_SNAP) = (INFO[f] for f, _ in INFO.fields)
@@ -99,6 +104,8 @@ class Work(NamedTuple):
     w1: object
     wt: object
     stim: object
+    jd: object         # the W step's matrix (docs/model.md §8): its diagonal (0 outside the CE block) and, per
+    jc: object         # muscle, the CE row's phi (4) and own-gamma entries
     cnt: object        # the driver's counters (C_*) and clocks (K_*)
     clk: object
 
@@ -110,7 +117,7 @@ def new_work(y_io, z_io, n_switch):
     # rhs may leave CE-specific w slots unwritten: the diagnostics start at 0
     return Work(y_io.copy(), np.empty(ny), z_io.copy(), z_io.copy(), np.zeros((7, ny)), np.empty(ny), np.empty(ny),
                 np.empty((5, ny)), np.zeros(NW), np.zeros(NW), np.zeros(NW), np.empty(n_switch),
-                np.zeros(7, dtype=np.int64), np.zeros(3))
+                np.zeros(ny), np.zeros((NM, 5)), np.zeros(7, dtype=np.int64), np.zeros(3))
 
 
 @njit(cache=True, inline="always")
@@ -504,16 +511,173 @@ def dopri5_error(h, y, y1, k, rtol, atol):
     return math.sqrt(err / ny)
 
 
+
+# ROS34PW2 (Rang & Angermann 2005, BIT 45:761): a 4-stage Rosenbrock-W method of order 3 (embedded order 2) whose
+# order conditions hold for any matrix W = I - h gamma J; L-stable and stiffly accurate (docs/model.md §8)
+RG = 4.3586652150845900e-01
+RA21 = 8.7173304301691801e-01
+RA31, RA32 = 8.4457060015369423e-01, -1.1299064236484185e-01     # a41 = a42 = 0, a43 = 1
+RG21 = -8.7173304301691801e-01
+RG31, RG32 = -9.0338057013044082e-01, 5.4180672388095326e-02
+RG41, RG42, RG43 = 2.4212380706095346e-01, -1.2232505839045147e+00, 5.4526025533510214e-01
+RB1, RB2, RB3, RB4 = 2.4212380706095346e-01, -1.2232505839045147e+00, 1.5452602553351020e+00, 4.3586652150845900e-01
+RE1, RE2, RE3, RE4 = (RB1 - 3.7810903145819369e-01, RB2 + 9.6042292212423178e-02, RB3 - 0.5,
+                      RB4 - 2.1793326075422950e-01)        # b - b_hat
+RC2, RC3 = RA21, RA31 + RA32
+STIFF_ENTER = 15         # accepted DOPRI5 steps with h|lambda| > 3.25 before the W step is tried (Hairer's dopri5)
+STIFF_RESET = 6          # non-stiff accepted steps that reset that count
+STIFF_HLAMBDA = 3.25     # DOPRI5's stability boundary on the negative real axis (~3.3)
+STIFF_ON = 2.0           # ... and taken when h max|J_ii| of the CE block then reaches this (the stiffness is the block's)
+STIFF_OFF = 1.0          # the W step hands back to DOPRI5 when h max|J_ii| falls below this
+JAC_DELTA = 1e-8         # relative finite-difference increment of the diagonal Jacobian
+
+
+@njit(cache=True, **NO_REFCOUNT)
+def stiffness_estimate(h, y1, ys, k6, k7):
+    """DOPRI5's h|lambda| estimate h |k7 - k6| / |y1 - y6| from its last two stages (Hairer's dopri5; §8)."""
+    num = 0.0
+    den = 0.0
+    for i in range(y1.size):
+        num += (k7[i] - k6[i]) ** 2
+        den += (y1[i] - ys[i]) ** 2
+    return h * math.sqrt(num / den) if den > 0.0 else 0.0
+
+
+@njit(cache=True, **NO_REFCOUNT)
+def stiff_jacobian(rhs, model, t, y, z, stim, f0, fp, yp, jd, jc, wt, n_block):
+    """The CE rows of the Jacobian (6 rhs): diagonal d f_c/d y_c into jd, columns phi (4) and own gamma into jc (§8).
+
+    The CE states of the block depend on the skeleton through phi and on their own muscle's gamma and CE state only
+    (the Hill CE), so one rhs with all CE states perturbed gives the diagonal, one with all gammas the gamma entries,
+    and one per segment angle the phi columns. The W step's order holds for any matrix; jd is clipped to <= 0.
+    """
+    for i in range(jd.size):
+        jd[i] = 0.0
+    copy_into(yp, y)
+    for m in range(n_block):
+        yp[Y_CE + m] = y[Y_CE + m] + JAC_DELTA * max(abs(y[Y_CE + m]), 1.0)
+    call_rhs(rhs, model, t, yp, z, stim, fp, wt)
+    hmax = 0.0
+    for m in range(n_block):
+        i = Y_CE + m
+        jd[i] = min((fp[i] - f0[i]) / (yp[i] - y[i]), 0.0)
+        hmax = max(hmax, -jd[i])
+    for c in range(5):                          # phi_0..phi_3, then all gammas at once
+        copy_into(yp, y)
+        if c < 4:
+            yp[Y_PHI + c] = y[Y_PHI + c] + JAC_DELTA * max(abs(y[Y_PHI + c]), 1.0)
+        else:
+            for m in range(n_block):
+                yp[Y_GAMMA + m] = y[Y_GAMMA + m] + JAC_DELTA * max(abs(y[Y_GAMMA + m]), 1.0)
+        call_rhs(rhs, model, t, yp, z, stim, fp, wt)
+        for m in range(n_block):
+            j = Y_PHI + c if c < 4 else Y_GAMMA + m
+            jc[m, c] = (fp[Y_CE + m] - f0[Y_CE + m]) / (yp[j] - y[j])
+    return hmax
+
+
+@njit(cache=True, inline="always")
+def w_stage(h, fs, y_u, K, jd, jc, n_block, ny):
+    """Stage increment K = (I - h gamma A)^-1 (h fs + h A u), A = the CE rows (jc, jd): explicit outside the CE block.
+
+    y_u holds u_i = sum_j gamma_ij K_j; W is lower block triangular.
+    """
+    for i in range(ny):
+        K[i] = h * fs[i]
+    hg = h * RG
+    for m in range(n_block):
+        i = Y_CE + m
+        a_k = hg * (jc[m, 4] * K[Y_GAMMA + m]) + h * (jc[m, 4] * y_u[Y_GAMMA + m] + jd[i] * y_u[i])
+        for c in range(4):
+            a_k += hg * jc[m, c] * K[Y_PHI + c] + h * jc[m, c] * y_u[Y_PHI + c]
+        K[i] = (h * fs[i] + a_k) / (1.0 - hg * jd[i])
+
+
+@njit(cache=True, **NO_REFCOUNT)
+def rosw_step(rhs, model, t, h, t1, y, z, stim, k, jd, jc, n_block, ys, yout, wt):
+    """One ROS34PW2 step from (t, y), k[0] = y'(t), W = I - h gamma A with A the CE rows: k[1..4], yout at t1 (§8).
+
+    W is lower block triangular (identity on the other states), so each solve is explicit per muscle; k[5] holds
+    the stage derivative and yout the sums u_i = sum_j gamma_ij K_j until the last stage.
+    """
+    ny = y.size
+    f0, K1, K2, K3, K4, fs = k[0], k[1], k[2], k[3], k[4], k[5]
+    for i in range(ny):
+        yout[i] = 0.0
+    w_stage(h, f0, yout, K1, jd, jc, n_block, ny)
+    for i in range(ny):
+        ys[i] = y[i] + RA21 * K1[i]
+        yout[i] = RG21 * K1[i]
+    call_rhs(rhs, model, t + RC2 * h, ys, z, stim, fs, wt)
+    w_stage(h, fs, yout, K2, jd, jc, n_block, ny)
+    for i in range(ny):
+        ys[i] = y[i] + RA31 * K1[i] + RA32 * K2[i]
+        yout[i] = RG31 * K1[i] + RG32 * K2[i]
+    call_rhs(rhs, model, t + RC3 * h, ys, z, stim, fs, wt)
+    w_stage(h, fs, yout, K3, jd, jc, n_block, ny)
+    for i in range(ny):
+        ys[i] = y[i] + K3[i]
+        yout[i] = RG41 * K1[i] + RG42 * K2[i] + RG43 * K3[i]
+    call_rhs(rhs, model, t1, ys, z, stim, fs, wt)
+    w_stage(h, fs, yout, K4, jd, jc, n_block, ny)
+    for i in range(ny):
+        yout[i] = y[i] + RB1 * K1[i] + RB2 * K2[i] + RB3 * K3[i] + RB4 * K4[i]
+
+
+@njit(cache=True, **NO_REFCOUNT)
+def rosw_error(y, y1, k, rtol, atol):
+    """RMS norm of the embedded 2nd-order error estimate of rosw_step, scale atol + rtol max(|y0|, |y1|)."""
+    err = 0.0
+    ny = y.size
+    for i in range(ny):
+        e = RE1 * k[1, i] + RE2 * k[2, i] + RE3 * k[3, i] + RE4 * k[4, i]
+        sc = atol + rtol * max(abs(y[i]), abs(y1[i]))
+        err += (e / sc) ** 2
+    return math.sqrt(err / ny)
+
+
+@njit(cache=True, **NO_REFCOUNT)
+def locate_event_w(kind, rhs, model, t0, h, g0, g1, y, z, stim, k, jd, jc, n_block, ys, ytmp, w, opts):
+    """Illinois root in (t0, t0 + h] of the event function on W steps of length theta h from (t0, y) (§8, §9).
+
+    No interpolant: each trial is the W step itself, so the event state has the method's accuracy (|dt| < 1e-10 s).
+    """
+    a, b = 0.0, 1.0
+    ga, gb = g0, g1
+    side = 0
+    theta = 1.0
+    for _ in range(200):
+        theta = b - gb * (b - a) / (gb - ga) if gb != ga else 0.5 * (a + b)
+        if not (a < theta < b):
+            theta = 0.5 * (a + b)
+        rosw_step(rhs, model, t0, theta * h, t0 + theta * h, y, z, stim, k, jd, jc, n_block, ys, ytmp, w)
+        gt = event_value(kind, rhs, model, t0 + theta * h, ytmp, z, stim, k[5], w, opts)
+        if gt > 0.0:
+            a, ga = theta, gt
+            if side == 1:
+                gb *= 0.5
+            side = 1
+        else:
+            b, gb = theta, gt
+            if side == -1:
+                ga *= 0.5
+            side = -1
+        if (b - a) * h < 1e-10:
+            break
+    return b
+
+
 @njit(cache=True, **NO_REFCOUNT)
 def dopri5_steps(rhs, advance, model, wk, y_io, z_io, t_switch, stim0, opts, iopts, rec, snap, info):
-    """The Dormand-Prince step loop on the buffers wk (allocates nothing)."""
+    """The Dormand-Prince step loop on the buffers wk, with the stiff-phase W step (docs/model.md §8; allocates nothing)."""
     t_max, rtol, atol = opts[O_T_MAX], opts[O_RTOL], opts[O_ATOL]
     rec_dt, max_rec = opts[O_RECORD_DT], iopts[IO_MAX_REC]
     takeoff = iopts[IO_TAKEOFF] == 1
     max_steps = iopts[IO_MAX_STEPS]
+    n_block = iopts[IO_STIFF_BLOCK]
     t_off = opts[O_T_OFF]
     y, y1, z, z_new, k, ys, ytmp, cont = wk.y, wk.y1, wk.z, wk.z_new, wk.k, wk.ys, wk.ytmp, wk.cont
-    w0, w1, wt, stim, cnt, clk = wk.w0, wk.w1, wk.wt, wk.stim, wk.cnt, wk.clk
+    w0, w1, wt, stim, cnt, clk, jd, jc = wk.w0, wk.w1, wk.wt, wk.stim, wk.cnt, wk.clk, wk.jd, wk.jc
     t = 0.0
     stims_from_step_start(t, t_switch, stim0, stim)
     run_start(rhs, model, y, z, stim, opts, iopts, rec, snap, k[0], w0, cnt, clk)
@@ -522,6 +686,10 @@ def dopri5_steps(rhs, advance, model, wk, y_io, z_io, t_switch, stim0, opts, iop
     beta = opts[O_PI_BETA]
     expo = 0.2 - 0.75 * beta          # PI control (Hairer, Norsett & Wanner II §IV.2; beta = 0: I control)
     err_old = 1e-4
+    stiff = False                     # the step is the W step (a stiff phase), else DOPRI5
+    jd_max = 0.0                      # max |J_ii| of jd at the step start (jd valid while stiff)
+    n_stiff = 0                       # DOPRI5's stiffness counters (Hairer's iasti, nonsti)
+    n_nonstiff = 0
     while cnt[C_EVENT] == EV_NONE:
         if cnt[C_ACC] + cnt[C_REJ] >= max_steps or h < opts[O_H_MIN]:
             run_stop(ST_STEP_CAP, t, cnt, clk)
@@ -536,42 +704,78 @@ def dopri5_steps(rhs, advance, model, wk, y_io, z_io, t_switch, stim0, opts, iop
         if at_limit:
             h = t_lim - t
         t1 = t_lim if at_limit else t + h
-        dopri5_stages(rhs, model, t, h, t1, y, z, stim, k, ys, y1, wt, w1)
-        cnt[C_RHS] += 6
-        err = dopri5_error(h, y, y1, k, rtol, atol)
+        if stiff:
+            rosw_step(rhs, model, t, h, t1, y, z, stim, k, jd, jc, n_block, ys, y1, wt)
+            cnt[C_RHS] += 3
+            err = rosw_error(y, y1, k, rtol, atol)
+            if math.isfinite(err) and err <= 1.0:
+                call_rhs(rhs, model, t1, y1, z, stim, k[6], w1)     # y'(t1): the next step's k[0]
+                cnt[C_RHS] += 1
+        else:
+            dopri5_stages(rhs, model, t, h, t1, y, z, stim, k, ys, y1, wt, w1)
+            cnt[C_RHS] += 6
+            err = dopri5_error(h, y, y1, k, rtol, atol)
         if not (math.isfinite(err) and all_finite(w1)):
             cnt[C_REJ] += 1
             h *= 0.25
             continue
         if err > 1.0:
             cnt[C_REJ] += 1
-            h *= max(0.2, 0.9 * err ** -expo)
+            h *= max(0.2, 0.9 * err ** (-1.0 / 3.0)) if stiff else max(0.2, 0.9 * err ** -expo)
             continue
         cnt[C_ACC] += 1
-        dense_coefficients(y, y1, h, k[0], k[2], k[3], k[4], k[5], k[6], cont)
+        if n_block > 0 and not stiff:
+            if stiffness_estimate(h, y1, ys, k[5], k[6]) > STIFF_HLAMBDA:
+                n_stiff += 1
+                n_nonstiff = 0
+            else:
+                n_nonstiff += 1
+                if n_nonstiff >= STIFF_RESET:
+                    n_stiff = 0
+        if not stiff:
+            dense_coefficients(y, y1, h, k[0], k[2], k[3], k[4], k[5], k[6], cont)
         # events: take-off (F_y falls to 0) and the lcerel guards, the earliest in the step
         theta_ev = 2.0
         event = EV_NONE
-        if takeoff and w1[W_FY] <= 0.0:
-            theta_ev = locate_event(EV_TAKEOFF, rhs, model, t, h, w0[W_FY], w1[W_FY], cont, z, stim, ytmp, k[1], wt, opts)
-            event = EV_TAKEOFF
+        gm0 = guard_margin(w0, opts[O_LCEREL_MIN], opts[O_LCEREL_MAX])
         gm1 = guard_margin(w1, opts[O_LCEREL_MIN], opts[O_LCEREL_MAX])
-        if gm1 < 0.0:
-            th = locate_event(EV_GUARD, rhs, model, t, h, guard_margin(w0, opts[O_LCEREL_MIN], opts[O_LCEREL_MAX]), gm1,
-                              cont, z, stim, ytmp, k[1], wt, opts)
-            if th < theta_ev:
-                theta_ev = th
-                event = EV_GUARD
+        if stiff:
+            if takeoff and w1[W_FY] <= 0.0:
+                theta_ev = locate_event_w(EV_TAKEOFF, rhs, model, t, h, w0[W_FY], w1[W_FY], y, z, stim, k, jd, jc,
+                                          n_block, ys, ytmp, wt, opts)
+                event = EV_TAKEOFF
+            if gm1 < 0.0:
+                th = locate_event_w(EV_GUARD, rhs, model, t, h, gm0, gm1, y, z, stim, k, jd, jc, n_block, ys, ytmp, wt,
+                                    opts)
+                if th < theta_ev:
+                    theta_ev = th
+                    event = EV_GUARD
+        else:
+            if takeoff and w1[W_FY] <= 0.0:
+                theta_ev = locate_event(EV_TAKEOFF, rhs, model, t, h, w0[W_FY], w1[W_FY], cont, z, stim, ytmp, k[1],
+                                        wt, opts)
+                event = EV_TAKEOFF
+            if gm1 < 0.0:
+                th = locate_event(EV_GUARD, rhs, model, t, h, gm0, gm1, cont, z, stim, ytmp, k[1], wt, opts)
+                if th < theta_ev:
+                    theta_ev = th
+                    event = EV_GUARD
         t_end = t1 if event == EV_NONE else t + theta_ev * h
-        # trajectory rows on the uniform grid inside this step
+        # trajectory rows on the uniform grid inside this step (W step: the W step of that length)
         while rec_dt > 0.0 and cnt[C_REC] < max_rec and cnt[C_REC] * rec_dt - t_off <= t_end:
             tr = cnt[C_REC] * rec_dt - t_off
-            dense_eval(cont, (tr - t) / h, ytmp)
+            if stiff:
+                rosw_step(rhs, model, t, tr - t, tr, y, z, stim, k, jd, jc, n_block, ys, ytmp, wt)
+            else:
+                dense_eval(cont, (tr - t) / h, ytmp)
             call_rhs(rhs, model, tr, ytmp, z, stim, k[1], wt)
             record_row(rec, cnt[C_REC], tr + t_off, ytmp, wt)
             cnt[C_REC] += 1
         if event != EV_NONE:
-            dense_eval(cont, theta_ev, y1)
+            if stiff:
+                rosw_step(rhs, model, t, theta_ev * h, t_end, y, z, stim, k, jd, jc, n_block, ys, y1, wt)
+            else:
+                dense_eval(cont, theta_ev, y1)
             call_rhs(rhs, model, t_end, y1, z, stim, k[1], w1)
         if not run_commit(advance, model, t, y, t_end, y1, z, z_new, stim, w0, w1, opts, cnt, clk):
             break
@@ -594,14 +798,29 @@ def dopri5_steps(rhs, advance, model, wk, y_io, z_io, t_switch, stim0, opts, iop
             stims_from_step_start(t, t_switch, stim0, stim)
             call_rhs(rhs, model, t, y, z, stim, k[0], w0)
             cnt[C_RHS] += 1
-            # the step controller restarts as at t = 0: the steps after a switch depend only on the state
-            # there, not on the steps before it (a common shift of all switch times is then invisible)
+            # the step controller restarts as at t = 0 (DOPRI5, h0): the steps after a switch depend only on the
+            # state there, not on the steps before it (a common shift of all switch times is then invisible)
             h = opts[O_H0]
             err_old = 1e-4
+            stiff = False
+            n_stiff = 0
+            n_nonstiff = 0
             continue
         copy_into(k[0], k[6])
-        h *= min(5.0, max(0.2, 0.9 * err ** -expo * err_old ** beta)) if err > 0.0 else 5.0
-        err_old = max(err, 1e-4)
+        if stiff:
+            h *= min(5.0, max(0.2, 0.9 * err ** (-1.0 / 3.0))) if err > 0.0 else 5.0
+        else:
+            h *= min(5.0, max(0.2, 0.9 * err ** -expo * err_old ** beta)) if err > 0.0 else 5.0
+            err_old = max(err, 1e-4)
+        if n_block > 0 and (stiff or n_stiff >= STIFF_ENTER):
+            # a stiff phase (docs/model.md §8): the W step while h max|J_ii| of the CE block is beyond DOPRI5's reach
+            jd_max = stiff_jacobian(rhs, model, t, y, z, stim, k[0], k[5], ytmp, jd, jc, wt, n_block)
+            cnt[C_RHS] += 6
+            was = stiff
+            stiff = h * jd_max >= (STIFF_OFF if was else STIFF_ON)
+            n_stiff = 0
+            if stiff != was:
+                err_old = 1e-4
     return run_finish(y, z, y_io, z_io, w0, opts, iopts, rec, cnt, clk, info)
 
 
