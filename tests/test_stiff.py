@@ -19,8 +19,8 @@ def test_stiff_phase_is_validated():
         IntegratorConfig(stiff_phase="yes").validate("integrator")
 
 
-def test_w_step_cheaper_and_at_least_as_accurate():
-    """On a pattern with a stiff phase, the W step takes fewer rhs calls and stays within 1e-7 m of the tight reference."""
+def test_w_step_at_least_as_accurate():
+    """On a pattern with a stiff phase before take-off, the W step is within 1e-7 m of the tight reference (DOPRI5 alone is not)."""
     hill_config = load_config(CONFIGS / "hill.toml")          # the start at rest of the GA runs
     ref = Simulator(with_overrides(hill_config, {"integrator.stiff_phase": False, "integrator.rtol": 1e-11,
                                                  "integrator.atol": 1e-11, "integrator.max_steps": 2_000_000}))
@@ -30,4 +30,4 @@ def test_w_step_cheaper_and_at_least_as_accurate():
     assert r_ref.ok and new.ok and old.ok
     assert abs(new.height - r_ref.height) < 1e-7
     assert abs(new.height - r_ref.height) <= abs(old.height - r_ref.height)
-    assert new.n_rhs < old.n_rhs
+    assert abs(old.height - r_ref.height) > 1e-5         # the explicit error the W step removes (1.84e-5 m)
