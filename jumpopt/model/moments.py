@@ -48,6 +48,9 @@ import math
 
 import numba
 import numpy as np
+from llvmlite import ir
+from numba import types
+from numba.extending import intrinsic
 
 from .jit import NO_REFCOUNT
 
@@ -116,19 +119,134 @@ def true_iso_moments(f1, g1, g2, g3, eps, nq=64):
 # njit kernels: the Gaussian closure and the moment right-hand sides
 
 
+@intrinsic
+def _f64_from_bits(typingctx, i):
+    """The float64 whose bit pattern is the int64 i (an LLVM bitcast)."""
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], ir.DoubleType())
+    return types.float64(types.int64), codegen
+
+
+@intrinsic
+def _bits_of_f64(typingctx, x):
+    """The bit pattern of the float64 x as an int64 (an LLVM bitcast)."""
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], ir.IntType(64))
+    return types.int64(types.float64), codegen
+
+
+@intrinsic
+def _fma(typingctx, a, b, c):
+    """a b + c with one rounding (llvm.fma: the FMA instruction, or libm's fma on a CPU without one)."""
+    def codegen(context, builder, signature, args):
+        d = ir.DoubleType()
+        return builder.call(builder.module.declare_intrinsic("llvm.fma", [d], ir.FunctionType(d, [d, d, d])), args)
+    return types.float64(types.float64, types.float64, types.float64), codegen
+
+
+_LOG2E = 1.4426950408889634
+_LN2_HI = 6.93147180369123816490e-01           # ln 2 in 32 bits (k LN2_HI exact for |k| < 2^21), and the rest
+_LN2_LO = 1.90821492927058770002e-10
+_SHIFT = 6755399441055744.0                    # 1.5 * 2^52: x + SHIFT rounds x to an integer held in the low bits
+_EXP_C = tuple(1.0 / math.factorial(k) for k in range(14))
+_E2, _E3, _E4, _E5, _E6, _E7, _E8, _E9, _E10, _E11, _E12, _E13 = _EXP_C[2:]
+
+
+@numba.njit(cache=True, **NO_REFCOUNT)
+def fast_exp(x):
+    """e^x for x <= 709 within 1 ulp of libm's, 0 below -708 (docs/model.md §11.3 (8)): branch-free, so it vectorises.
+
+    x = k ln 2 + r (|r| <= ln 2 / 2, Cody-Waite with FMA), e^r by its Taylor polynomial of degree 13 (truncation
+    < 4e-18 relative) in Estrin's scheme, 2^k from the exponent bits.
+    """
+    xc = min(max(x, -708.0), 709.0)
+    t = _fma(xc, _LOG2E, _SHIFT)
+    k = t - _SHIFT
+    r = _fma(-k, _LN2_LO, _fma(-k, _LN2_HI, xc))
+    r2 = r * r
+    r4 = r2 * r2
+    lo = _fma(r2, _fma(r, _E3, _E2), 1.0 + r)                      # Estrin's scheme: a short dependency chain
+    mid = _fma(r2, _fma(r, _E7, _E6), _fma(r, _E5, _E4))
+    hi = _fma(r2, _fma(r, _E11, _E10), _fma(r, _E9, _E8))
+    s = _fma(r4 * r4, _fma(r4, _fma(r, _E13, _E12), hi), _fma(r4, mid, lo))
+    y = s * _f64_from_bits((_bits_of_f64(t) + 1023) << 52)
+    return y if x >= -708.0 else 0.0
+
+
+@numba.njit(cache=True, **NO_REFCOUNT)
+def _gauss_exp(t):
+    """exp(-t^2/2) to ~1 ulp for |t| <= 40: the rounding error of t^2 (an FMA residual) corrected to first order."""
+    tt = t * t
+    return fast_exp(-0.5 * tt) * (1.0 - 0.5 * _fma(t, t, -tt))
+
+
+# W. J. Cody (1969) Math Comp 23:631, rational Chebyshev approximations of erf and erfc (SPECFUN CALERF):
+# erf(x) = x A(x^2)/B(x^2) (|x| < 0.5), erfc(x) = e^(-x^2) C(x)/D(x) (0.5 <= x <= 4),
+# erfc(x) = e^(-x^2)/x (1/sqrt(pi) - z P(z)/Q(z)), z = 1/x^2 (x > 4)
+_CA = (3.16112374387056560e00, 1.13864154151050156e02, 3.77485237685302021e02, 3.20937758913846947e03,
+       1.85777706184603153e-1)
+_CB = (2.36012909523441209e01, 2.44024637934444173e02, 1.28261652607737228e03, 2.84423683343917062e03)
+_CC = (5.64188496988670089e-1, 8.88314979438837594e00, 6.61191906371416295e01, 2.98635138197400131e02,
+       8.81952221241769090e02, 1.71204761263407058e03, 2.05107837782607147e03, 1.23033935479799725e03,
+       2.15311535474403846e-8)
+_CD = (1.57449261107098347e01, 1.17693950891312499e02, 5.37181101862009858e02, 1.62138957456669019e03,
+       3.29079923573345963e03, 4.36261909014324716e03, 3.43936767414372164e03, 1.23033935480374942e03)
+_CP = (3.05326634961232344e-1, 3.60344899949804439e-1, 1.25781726111229246e-1, 1.60837851487422766e-2,
+       6.58749161529837803e-4, 1.63153871373020978e-2)
+_CQ = (2.56852019228982242e00, 1.87295284992346725e00, 5.27905102951428412e-1, 6.05183413124413191e-2,
+       2.33520497626869185e-3)
+_A0, _A1, _A2, _A3, _A4 = _CA
+_B0, _B1, _B2, _B3 = _CB
+_C0, _C1, _C2, _C3, _C4, _C5, _C6, _C7, _C8 = _CC
+_D0, _D1, _D2, _D3, _D4, _D5, _D6, _D7 = _CD
+_P0, _P1, _P2, _P3, _P4, _P5 = _CP
+_Q0, _Q1, _Q2, _Q3, _Q4 = _CQ
+_SQRT1_2 = math.sqrt(0.5)
+_INV_SQRTPI = 1.0 / math.sqrt(math.pi)
+
+
+@numba.njit(cache=True, **NO_REFCOUNT)
+def _upper_tail(t, e):
+    """Upper-tail mass erfc(t/sqrt 2)/2 of the standard normal at t, given e = exp(-t^2/2) (Cody 1969).
+
+    No exp of its own: Cody's e^(-x^2) factor (x = t/sqrt 2) is e. Error < 1e-15 relative and 1.2e-16 absolute
+    against 40-digit erfc for |t| <= 40 (docs/model.md §11.3 (8)).
+    """
+    x = t * _SQRT1_2
+    y = abs(x)
+    if y < 0.5:
+        z = x * x
+        num = _fma(_fma(_fma(_fma(_A4, z, _A0), z, _A1), z, _A2), z, _A3)
+        den = _fma(_fma(_fma(z + _B0, z, _B1), z, _B2), z, _B3)
+        return 0.5 - 0.5 * x * num / den
+    if y <= 4.0:
+        num = _fma(_fma(_fma(_fma(_fma(_fma(_fma(_fma(_C8, y, _C0), y, _C1), y, _C2), y, _C3), y, _C4), y, _C5), y, _C6),
+                   y, _C7)
+        den = _fma(_fma(_fma(_fma(_fma(_fma(_fma(y + _D0, y, _D1), y, _D2), y, _D3), y, _D4), y, _D5), y, _D6), y, _D7)
+        r = e * num / den
+    else:
+        z = 1.0 / (y * y)
+        num = _fma(_fma(_fma(_fma(_fma(_P5, z, _P0), z, _P1), z, _P2), z, _P3), z, _P4)
+        den = _fma(_fma(_fma(_fma(z + _Q0, z, _Q1), z, _Q2), z, _Q3), z, _Q4)
+        r = e * (_INV_SQRTPI - z * num / den) / y
+    return 0.5 * r if x > 0.0 else 1.0 - 0.5 * r
+
+
 @numba.njit(cache=True, **NO_REFCOUNT)
 def _phi(t):
-    """Standard normal density phi(t), 0 beyond |t| = 40."""
-    if abs(t) >= _TCLIP:
-        return 0.0
-    return _INV_SQRT2PI * math.exp(-0.5 * t * t)
+    """Standard normal density phi(t) (0 beyond |t| = 38.6, where it underflows)."""
+    return _INV_SQRT2PI * _gauss_exp(t)
 
 
 @numba.njit(cache=True, **NO_REFCOUNT)
 def _end(x, p, inv_s):
-    """tau = (x - p)/s clipped to +-40, phi(tau) and the upper-tail mass erfc(tau/sqrt 2)/2 at a breakpoint x [h]."""
+    """tau = (x - p)/s clipped to +-40, phi(tau) and the upper-tail mass erfc(tau/sqrt 2)/2 at a breakpoint x [h].
+
+    One exp for both (`_gauss_exp`, `_upper_tail`).
+    """
     t = max(min((x - p) * inv_s, _TCLIP), -_TCLIP)
-    return t, _phi(t), 0.5 * math.erfc(t * (1.0 / _SQRT2))
+    e = _gauss_exp(t)
+    return t, _INV_SQRT2PI * e, _upper_tail(t, e)
 
 
 @numba.njit(cache=True, **NO_REFCOUNT)
@@ -188,6 +306,28 @@ def gaussian_shape(q0, q1, q2, s0, s1, s2):
     return p, var
 
 
+@numba.njit(cache=True, fastmath={"reassoc"}, **NO_REFCOUNT)
+def _blend_sums(tab, nq, p, inv):
+    """Sums over the 2 nq blend nodes of w k e, w k e x, w k e x^2, w g e, e = exp(-((x - p) inv)^2 / 2), k = f + g.
+
+    The Gauss-Legendre sums of the two blends (`blend_table`; docs/model.md §11.3 (2), (8)). fastmath "reassoc"
+    lets the compiler vectorise the loop (the exp is `fast_exp`, branch-free): the sums are then added in the
+    vector lanes' order, fixed for a given CPU, so results stay deterministic.
+    """
+    b0 = b1 = b2 = bg = 0.0
+    for i in range(2 * nq):
+        x = tab[i]
+        z = (x - p) * inv
+        e = fast_exp(-0.5 * z * z)
+        wg = tab[4 * nq + i] * e
+        wk = tab[2 * nq + i] * e + wg
+        b0 += wk
+        b1 += wk * x
+        b2 += wk * x * x
+        bg += wg
+    return b0, b1, b2, bg
+
+
 @numba.njit(cache=True, **NO_REFCOUNT)
 def _tail(j_l, j_l1, j_l2, c):
     """int x^l (1 + (x - c)^2) N dx from the truncated moments J_l, J_(l+1), J_(l+2) (A.3 quadratic tails)."""
@@ -236,17 +376,7 @@ def loss_moments(q0, p, var, f1, g1, g2, g3, eps, tab, nq):
     d += g1 * m0
     # the two blends: Gauss-Legendre with the tabulated w f, w g
     if eps > 0.0:                                 # the density's factor 1/(sqrt(2 pi) sigma) once, after the sums
-        b0 = b1 = b2 = bg = 0.0
-        for i in range(2 * nq):
-            x = tab[i]
-            z = (x - p) * inv
-            e = math.exp(-0.5 * z * z)
-            wg = tab[4 * nq + i] * e
-            wk = tab[2 * nq + i] * e + wg
-            b0 += wk
-            b1 += wk * x
-            b2 += wk * x * x
-            bg += wg
+        b0, b1, b2, bg = _blend_sums(tab, nq, p, inv)
         c = _INV_SQRT2PI * inv
         l0 += c * b0
         l1 += c * b1
@@ -294,9 +424,9 @@ def shape_rates(lq0, p, lvar, a, s0, s1, s2, f1, g1, g2, g3, eps, tab, nq):
     construction.
     """
     lq = min(max(lq0, -300.0), 300.0)          # keeps every term finite for any finite state (never reached)
-    q0 = math.exp(lq)
+    q0 = fast_exp(lq)
     r = a / q0
-    var = math.exp(min(max(lvar, -30.0), 30.0))
+    var = fast_exp(min(max(lvar, -30.0), 30.0))
     p = min(max(p, -1e3), 1e3)
     pe = min(max(p, P_MIN), P_MAX)
     ve = min(max(var, S2_MIN), S2_MAX)
