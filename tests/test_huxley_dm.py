@@ -132,6 +132,27 @@ def test_rates_finite_and_restoring_for_any_state(rates):
     assert rates.shape_rates(np.array([-1.0, 9.0, -2.7]), 0.3, 0.0)[1] < 0       # far mean: pulled back
 
 
+def test_fast_exp_and_upper_tail_match_libm():
+    """fast_exp within 2 ulp of libm (0 below -708); Cody's tail mass from the breakpoint exp = erfc(t/sqrt 2)/2."""
+    x = np.concatenate([np.linspace(-708.0, 300.0, 20001), [-0.5, 0.0, 1e-300, 0.3465, -0.3466]])
+    got = np.array([DM.fast_exp(v) for v in x])
+    np.testing.assert_allclose(got, np.exp(x), rtol=4.5e-16, atol=0)
+    assert DM.fast_exp(-708.5) == 0.0 and DM.fast_exp(-1e6) == 0.0 and DM.fast_exp(0.0) == 1.0
+    t = np.concatenate([np.linspace(-40.0, 40.0, 8001), [-0.7071, 0.7071, -5.6568, 5.6569, 0.0]])
+    tail = np.array([DM._upper_tail(v, DM._gauss_exp(v)) for v in t])
+    want = np.array([0.5 * math.erfc(v / math.sqrt(2.0)) for v in t])
+    assert np.abs(tail - want).max() < 2.3e-16                          # absolute, on masses up to 1
+    small = t < 8.0                                                     # relative (libm's erfc(t/sqrt 2): ~t^2 ulp)
+    np.testing.assert_allclose(tail[small], want[small], rtol=3e-14, atol=0)
+    assert DM._upper_tail(0.0, 1.0) == 0.5
+    assert DM._upper_tail(1.0, DM._gauss_exp(1.0)) == pytest.approx(0.15865525393145707, rel=1e-15)
+    assert DM._upper_tail(-2.0, DM._gauss_exp(-2.0)) == pytest.approx(0.9772498680518208, rel=1e-15)
+    assert DM._upper_tail(7.0, DM._gauss_exp(7.0)) == pytest.approx(1.279812543885835e-12, rel=1e-14)
+    t, phi, c = DM._end(1.05, 0.52, 1.0 / 0.2564)
+    assert (t, phi, c) == pytest.approx(((1.05 - 0.52) / 0.2564, math.exp(-0.5 * t * t) / math.sqrt(2 * math.pi),
+                                         0.5 * math.erfc(t / math.sqrt(2.0))), rel=1e-14)
+
+
 def test_quadrature_does_not_dominate():
     """The steady DM F-v with 6 Gauss-Legendre nodes per blend equals 32 nodes within 1e-9 F0 (closure error ~1e-2)."""
     v = np.array([-8.0, -1.0, 2.0, 8.0])

@@ -30,7 +30,9 @@ above 1 + eps, the constant f1 + g1 on [eps, 1 - eps], and cosine blends on [-ep
 normal moments, Zahalak 1981 appendix; docs/model.md §11.3 (B.6)); only the two blend intervals use
 Gauss-Legendre quadrature with ``nq`` nodes each, whose rates are tabulated once. The integrand is
 analytic on each blend, so a few nodes reach machine precision (unlike Gauss-Hermite over the
-whole line, which converges slowly across the C1 kinks of the rates).
+whole line, which converges slowly across the C1 kinks of the rates). Cost (docs/model.md §11.3 (8)): the
+upper-tail masses come from Cody's (1969) rational erfc and the exp of the density at each breakpoint (no libm
+erfc), and the blend sums are one vectorised loop around a branch-free exp (`fast_exp`).
 
 State variables and guards (docs/model.md §11.3)
 ----------------------------------------------
