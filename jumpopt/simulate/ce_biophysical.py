@@ -13,7 +13,7 @@ ISB 2025 tutorial kept on bins (§13.2, §13.8), numerics as ce_huxley_fast:
   DRX once more with the end Q0, so that Q0 <= N_on holds exactly;
 - within a step (the integrator's stages) the moments evolve linearly with their rates at the step start and lce is
   algebraic: F_CE = A + B lce is linear in lce for given moments, F_SE(L_MTC - lce) = F_CE + F_PE is one monotone
-  scalar equation (ce_huxley_fast.solve_lce). The step is limited to `biophysical.jump_max_step`.
+  scalar equation (lce_balance.solve_lce). The step is limited to `biophysical.jump_max_step`.
 z holds, per muscle, a header (window, lce, material moments M0 = dx sum n, M1 = dx sum xi n, their rates, the
 filament states N_on, DRX and the source factor) and the window buffer; a rejected step leaves it untouched.
 """
@@ -46,7 +46,6 @@ from .ce_biophysical_dm import (
     filament_cp,
     load_bp,
 )
-from .ce_huxley_fast import flush, solve_lce
 from .layout import (
     ADVANCE_SIG,
     NM,
@@ -62,6 +61,7 @@ from .layout import (
     W_VCEREL,
     Y_WORK,
 )
+from .lce_balance import flush, solve_lce
 from .registry import CESetup
 
 # cp: the filament part of ce_biophysical_dm (18 values), numerics, then per muscle [k_f, lce_init]
@@ -259,7 +259,8 @@ def muscle_advance(m, t0, t1, z, z_new, lmtc, q1, mp, cp, ip):
         shift_j = start - j0
         tmp = z_new[b + NH + j0:b + NH + j1 + 1].copy()
         z_new[b + NH:b + NH + wcap] = 0.0
-        z_new[b + NH + start:b + NH + start + width] = tmp
+        for k in range(width):                          # a loop: a slice assignment costs ~5 s of cold compile
+            z_new[b + NH + start + k] = tmp[k]
         kb -= shift_j
         j0 += shift_j
         j1 += shift_j
