@@ -6,7 +6,8 @@ runs after a warm-up (the reference solver: one run). GA throughput: configs/hil
 mix of 200 near-optimal patterns (P2 with 5 ms Gaussian jitter) and 200 random ones on [0, 0.5]^6 (seed 0),
 simulations per second through the process pool on 1 and 2 workers; mix_cost_ratio = mean in-process time of
 a simulation of the mix (best of the passes) / time of the good jump P2 (median, timed after every 10th item).
-Compile time: a fresh process with an empty Numba cache.
+Compile time: a fresh process with an empty Numba cache, the timed models' kernels and, when every model is timed,
+the other jump kernels (COMPILE_ONLY: the biophysical CE, full and moment form), each listed with its seconds.
 """
 from __future__ import annotations
 
@@ -31,6 +32,11 @@ MODELS = {
     "huxley": ("huxley.toml", {}),
     "huxley-fast": ("huxley-fast.toml", {}),
     "huxley-dm": ("huxley-dm.toml", {}),
+}
+# jump kernels that are compiled (and listed) by the cold-compile measurement but not timed per jump
+COMPILE_ONLY = {
+    "biophysical": ("biophysical.toml", {}),
+    "biophysical-dm": ("biophysical-dm.toml", {}),
 }
 COMPILE = """
 import json, sys, time
@@ -150,7 +156,7 @@ def _by_status(sim, items, costs) -> dict:
 
 def compile_seconds(models) -> dict:
     """Cold compile (fresh process, empty Numba cache) of the models' kernels, and warm import + first jump."""
-    spec = json.dumps({m: MODELS[m] for m in models})
+    spec = json.dumps({m: {**MODELS, **COMPILE_ONLY}[m] for m in models})
     code = COMPILE.format(root=ROOT)
     with tempfile.TemporaryDirectory() as cache:
         env = dict(os.environ, NUMBA_CACHE_DIR=cache)
@@ -183,7 +189,8 @@ def run_bench(models=None, repeats: int = 11, ga: bool = True, compile_time: boo
     if ga:
         report["ga"] = ga_throughput(ga_n, repeats)
     if compile_time:
-        report["compile"] = compile_seconds(models)
+        # the models' kernels, then the other jump kernels (the biophysical CE), each listed with its seconds
+        report["compile"] = compile_seconds(models + [m for m in COMPILE_ONLY if len(models) == len(MODELS)])
     report["machine"]["load_average_1min_after"] = os.getloadavg()[0]
     return report
 
