@@ -1,9 +1,14 @@
-"""The stiff-phase W step of the adaptive integrator (docs/model.md §8): accuracy on a floor-crossing pattern."""
+"""The stiff-phase W step of the adaptive integrator (docs/model.md §8): the step on a stiff linear ODE, accuracy on a pattern."""
+import math
+
+import numpy as np
 import pytest
+from numba import njit
 
 from jumpopt.config import IntegratorConfig, load_config, with_overrides
 from jumpopt.errors import ConfigError
-from jumpopt.simulate import Simulator
+from jumpopt.simulate import Simulator, integrators as I
+from jumpopt.simulate.layout import NM, NW, RHS_SIG, Y_CE
 
 from conftest import CONFIGS
 
@@ -31,3 +36,52 @@ def test_w_step_at_least_as_accurate():
     assert abs(new.height - r_ref.height) < 1e-7
     assert abs(new.height - r_ref.height) <= abs(old.height - r_ref.height)
     assert abs(old.height - r_ref.height) > 1e-5         # the explicit error the W step removes (1.84e-5 m)
+
+
+# the W step itself (integrators.rosw_step) on the Prothero-Robinson equation y' = -lambda (y - cos t), its one state
+# in the first CE slot (the W matrix's CE block), the others constant
+@njit(RHS_SIG, cache=True)
+def _prothero_robinson(t, y, z, stim, sp, mp, cp, ip, dy, w, ws):
+    """dy/dt = -lambda (y - cos t) in the first CE slot, lambda = cp[0]; every other state constant."""
+    for i in range(dy.size):
+        dy[i] = 0.0
+    dy[Y_CE] = -cp[0] * (y[Y_CE] - math.cos(t))
+
+
+def _exact(lam, y0, t):
+    """The exact solution from y(0) = y0: the particular solution plus the decaying transient."""
+    def particular(s):
+        return lam * (lam * math.cos(s) + math.sin(s)) / (lam * lam + 1.0)
+    return particular(t) + (y0 - particular(0.0)) * math.exp(-lam * t)
+
+
+def _w_steps(lam, h, n, a_scale=1.0, y0=2.0):
+    """n W steps of length h from y(0) = y0 with W = I - h gamma A, A = a_scale * (-lambda); returns y(n h)."""
+    rhs = I.first_class(_prothero_robinson, RHS_SIG)
+    ny = Y_CE + 1
+    model = (np.zeros(1), np.zeros((1, 1)), np.array([lam]), np.zeros(1, dtype=np.int64), np.zeros(1))
+    y, y1, ys = np.zeros(ny), np.zeros(ny), np.zeros(ny)
+    y[Y_CE] = y0
+    k, jd, jc, wt = np.zeros((7, ny)), np.zeros(ny), np.zeros((NM, 5)), np.zeros(NW)
+    jd[Y_CE] = -a_scale * lam
+    for i in range(n):
+        I.rosw_trial(rhs, model, i * h, h, y, np.zeros(0), np.zeros(NM), k, jd, jc, 1, ys, y1, wt, 1e-8, 1e-8)
+        y[:] = y1
+    return y[Y_CE]
+
+
+@pytest.mark.parametrize("a_scale", [1.0, 0.0, 3.0])
+def test_w_step_order_three(a_scale):
+    """Non-stiff limit (h lambda <= 0.02): the global error falls as h^3 with the exact, a zero and a wrong W."""
+    lam, t_end = 1e4, 1e-4
+    errs = [abs(_w_steps(lam, t_end / n, n, a_scale) - _exact(lam, 2.0, t_end)) for n in (50, 100, 200)]
+    orders = [math.log2(errs[0] / errs[1]), math.log2(errs[1] / errs[2])]
+    assert all(2.8 < p < 3.3 for p in orders), (errs, orders)
+
+
+@pytest.mark.parametrize("lam", [1e4, 1e5, 1e6])
+def test_w_step_stable_when_stiff(lam):
+    """h lambda = 10 ... 1000: the transient (1.0) is damped (L-stable) and the state follows cos t to 1e-12 after 20 steps."""
+    h, n = 1e-3, 20
+    y = _w_steps(lam, h, n)
+    assert abs(y - _exact(lam, 2.0, n * h)) < 1e-12        # measured 8e-14 (lambda = 1e4) ... 1e-15 (1e6)

@@ -528,8 +528,8 @@ STIFF_ENTER = 15         # accepted DOPRI5 steps with h|lambda| > 3.25 before th
 STIFF_RESET = 6          # non-stiff accepted steps that reset that count
 STIFF_HLAMBDA = 3.25     # DOPRI5's stability boundary on the negative real axis (~3.3)
 STIFF_ON = 2.0           # ... and taken when h max|J_ii| of the CE block then reaches this (the stiffness is the block's)
-STIFF_OFF = 1.0          # the W step hands back to DOPRI5 when h max|J_ii| falls below this
-JAC_DELTA = 1e-8         # relative finite-difference increment of the diagonal Jacobian
+JAC_DELTA = 1e-11        # relative finite-difference increment of the CE rows of the Jacobian
+JAC_SECANT = 1e-7        # relative half-width of the secants around the state (stiff_jacobian)
 
 
 @njit(cache=True, **NO_REFCOUNT)
@@ -545,23 +545,17 @@ def stiffness_estimate(h, y1, ys, k6, k7):
 
 @njit(cache=True, **NO_REFCOUNT)
 def stiff_jacobian(rhs, model, t, y, z, stim, f0, fp, yp, jd, jc, wt, n_block):
-    """The CE rows of the Jacobian (6 rhs): diagonal d f_c/d y_c into jd, columns phi (4) and own gamma into jc (§8).
+    """The CE rows of the Jacobian (8 rhs): diagonal d f_c/d y_c into jd, columns phi (4) and own gamma into jc (§8).
 
     The CE states of the block depend on the skeleton through phi and on their own muscle's gamma and CE state only
     (the Hill CE), so one rhs with all CE states perturbed gives the diagonal, one with all gammas the gamma entries,
-    and one per segment angle the phi columns. The W step's order holds for any matrix; jd is clipped to <= 0.
+    and one per segment angle the phi columns. Two more, all CE states moved by -+JAC_SECANT, give the secant slopes
+    around the state: where one is steeper than the local slope (a CE beside a near-discontinuity of its F-v
+    relation, §8), the CE's row is scaled to it (the ratio of its entries, which sets how the CE follows phi, kept).
+    The W step's order holds for any matrix; jd is clipped to <= 0.
     """
     for i in range(jd.size):
         jd[i] = 0.0
-    copy_into(yp, y)
-    for m in range(n_block):
-        yp[Y_CE + m] = y[Y_CE + m] + JAC_DELTA * max(abs(y[Y_CE + m]), 1.0)
-    call_rhs(rhs, model, t, yp, z, stim, fp, wt)
-    hmax = 0.0
-    for m in range(n_block):
-        i = Y_CE + m
-        jd[i] = min((fp[i] - f0[i]) / (yp[i] - y[i]), 0.0)
-        hmax = max(hmax, -jd[i])
     for c in range(5):                          # phi_0..phi_3, then all gammas at once
         copy_into(yp, y)
         if c < 4:
@@ -573,6 +567,32 @@ def stiff_jacobian(rhs, model, t, y, z, stim, f0, fp, yp, jd, jc, wt, n_block):
         for m in range(n_block):
             j = Y_PHI + c if c < 4 else Y_GAMMA + m
             jc[m, c] = (fp[Y_CE + m] - f0[Y_CE + m]) / (yp[j] - y[j])
+    copy_into(yp, y)
+    for m in range(n_block):
+        yp[Y_CE + m] = y[Y_CE + m] + JAC_DELTA * max(abs(y[Y_CE + m]), 1.0)
+    call_rhs(rhs, model, t, yp, z, stim, fp, wt)
+    for m in range(n_block):
+        i = Y_CE + m
+        jd[i] = (fp[i] - f0[i]) / (yp[i] - y[i])
+    for side in range(2):
+        for m in range(n_block):
+            i = Y_CE + m
+            d = JAC_SECANT * max(abs(y[i]), 1.0)
+            yp[i] = y[i] + (d if side == 0 else -d)
+        call_rhs(rhs, model, t, yp, z, stim, fp, wt)
+        for m in range(n_block):
+            i = Y_CE + m
+            sec = (fp[i] - f0[i]) / (yp[i] - y[i])
+            if jd[i] < 0.0 and sec < jd[i]:
+                r = sec / jd[i]
+                jd[i] = sec
+                for c in range(5):
+                    jc[m, c] *= r
+    hmax = 0.0
+    for m in range(n_block):
+        i = Y_CE + m
+        jd[i] = min(jd[i], 0.0)
+        hmax = max(hmax, -jd[i])
     return hmax
 
 
@@ -634,6 +654,14 @@ def rosw_error(y, y1, k, rtol, atol):
         sc = atol + rtol * max(abs(y[i]), abs(y1[i]))
         err += (e / sc) ** 2
     return math.sqrt(err / ny)
+
+
+@njit(cache=True)
+def rosw_trial(rhs, model, t, h, y, z, stim, k, jd, jc, n_block, ys, y1, wt, rtol, atol):
+    """One W step from (t, y), y'(t) first (k[0]): y1 at t + h, returns its error norm; the W step's test entry (§8)."""
+    call_rhs(rhs, model, t, y, z, stim, k[0], wt)
+    rosw_step(rhs, model, t, h, t + h, y, z, stim, k, jd, jc, n_block, ys, y1, wt)
+    return rosw_error(y, y1, k, rtol, atol)
 
 
 @njit(cache=True, **NO_REFCOUNT)
@@ -815,9 +843,11 @@ def dopri5_steps(rhs, advance, model, wk, y_io, z_io, t_switch, stim0, opts, iop
         if n_block > 0 and (stiff or n_stiff >= STIFF_ENTER):
             # a stiff phase (docs/model.md §8): the W step while h max|J_ii| of the CE block is beyond DOPRI5's reach
             jd_max = stiff_jacobian(rhs, model, t, y, z, stim, k[0], k[5], ytmp, jd, jc, wt, n_block)
-            cnt[C_RHS] += 6
+            cnt[C_RHS] += 8
+            # once taken, the W step stays until the next switch time: beside the F_CE = 0 kink and the F-v jump on
+            # the f_L floor one Jacobian is no measure of the stiffness (§8)
             was = stiff
-            stiff = h * jd_max >= (STIFF_OFF if was else STIFF_ON)
+            stiff = was or h * jd_max >= STIFF_ON
             n_stiff = 0
             if stiff != was:
                 err_old = 1e-4
