@@ -529,6 +529,7 @@ STIFF_RESET = 6          # non-stiff accepted steps that reset that count
 STIFF_HLAMBDA = 3.25     # DOPRI5's stability boundary on the negative real axis (~3.3)
 STIFF_ON = 2.0           # ... and taken when h max|J_ii| of the CE block then reaches this (the stiffness is the block's)
 JAC_DELTA = 1e-11        # relative finite-difference increment of the CE rows of the Jacobian
+JAC_EVERY = 3            # accepted W steps per Jacobian: a W-method keeps its order with any W (docs/model.md §8)
 JAC_SECANT = 1e-7        # relative half-width of the secants around the state (stiff_jacobian)
 
 
@@ -718,6 +719,7 @@ def dopri5_steps(rhs, advance, model, wk, y_io, z_io, t_switch, stim0, opts, iop
     jd_max = 0.0                      # max |J_ii| of jd at the step start (jd valid while stiff)
     n_stiff = 0                       # DOPRI5's stiffness counters (Hairer's iasti, nonsti)
     n_nonstiff = 0
+    n_acc_w = 0                       # accepted steps: the W step's Jacobian is re-formed every JAC_EVERY of them
     while cnt[C_EVENT] == EV_NONE:
         if cnt[C_ACC] + cnt[C_REJ] >= max_steps or h < opts[O_H_MIN]:
             run_stop(ST_STEP_CAP, t, cnt, clk)
@@ -840,7 +842,8 @@ def dopri5_steps(rhs, advance, model, wk, y_io, z_io, t_switch, stim0, opts, iop
         else:
             h *= min(5.0, max(0.2, 0.9 * err ** -expo * err_old ** beta)) if err > 0.0 else 5.0
             err_old = max(err, 1e-4)
-        if n_block > 0 and (stiff or n_stiff >= STIFF_ENTER):
+        n_acc_w += 1
+        if n_block > 0 and ((stiff and n_acc_w % JAC_EVERY == 0) or (not stiff and n_stiff >= STIFF_ENTER)):
             # a stiff phase (docs/model.md §8): the W step while h max|J_ii| of the CE block is beyond DOPRI5's reach
             jd_max = stiff_jacobian(rhs, model, t, y, z, stim, k[0], k[5], ytmp, jd, jc, wt, n_block)
             cnt[C_RHS] += 8
