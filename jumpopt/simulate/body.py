@@ -84,10 +84,14 @@ def activation_rates(y, stim, mp, ip, dy, w):
 
 
 # scratch of one rhs call: lmtc, vmtc, r (3 x NM), fse, lcerel, then the skeleton's (cos, sin, moments, the
-# generalised forces, the mass matrix, its Cholesky factor, phidd)
+# generalised forces, the mass matrix, its Cholesky factor, phidd), then the derivative's support a CE may report
+# (a count and up to MAX_DY_RANGES [start, stop) pairs of y indices; count 0: anywhere; docs/model.md §8)
 WS_LMTC, WS_VMTC, WS_R, WS_FSE, WS_LCEREL, WS_SKEL = 0, NM, 2 * NM, 5 * NM, 6 * NM, 7 * NM
 SK_C, SK_S, SK_MOM, SK_B, SK_MM, SK_L, SK_ACC = (WS_SKEL + k for k in (0, 4, 8, 12, 16, 32, 48))
-N_WS = WS_SKEL + 52
+MAX_DY_RANGES = 2 * NM + 1
+WS_N_DY = WS_SKEL + 52
+WS_DY = WS_N_DY + 1
+N_WS = WS_DY + 2 * MAX_DY_RANGES
 
 
 @njit(cache=True, inline="always")

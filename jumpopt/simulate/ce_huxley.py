@@ -36,7 +36,7 @@ from ..config import MUSCLES
 from ..model import params as P
 from ..model.hill import force_length
 from ..model.huxley import HuxleyRates, bin_grid, bin_rate, force_normaliser, n_iso_vec
-from .body import compose_jump, mtc_springs, muscle_geometry
+from .body import WS_DY, WS_N_DY, compose_jump, mtc_springs, muscle_geometry
 from .layout import (
     ADVANCE_SIG,
     N_SHARED,
@@ -77,6 +77,13 @@ def support_range(shift, x0_start, dx, eps, nbins):
     return lo, hi
 
 
+@njit(cache=True, inline="always")
+def evaluated_range(shift, x0s, dx, eps, nb, z_lo, z_hi):
+    """Bins [lo, hi] an rhs call evaluates: the stored range (z_lo, z_hi) and the support at this shift, in the grid."""
+    s_lo, s_hi = support_range(shift, x0s, dx, eps, nb)
+    return max(0, min(s_lo, int(z_lo))), min(nb - 1, max(s_hi, int(z_hi)))
+
+
 @njit(cache=True)
 def muscle_lcerel(m, y, z, mp, cp):
     """lcerel of muscle m (from its lce state)."""
@@ -96,9 +103,7 @@ def muscle_rhs(m, t, y, z, lmtc, vmtc, q, mp, cp, ip, dy, w):
     shift = sf * (lcerel - cp[base + M_LCEREL0])
     a = q * force_length(lcerel, mp[m, P.MP_WIDTH], ip[P.IP_FL], mp[m, P.MP_FL_FLOOR])
     nb0 = off + B_BINS
-    s_lo, s_hi = support_range(shift, x0s, dx, eps, nb)
-    lo = max(0, min(s_lo, int(z[2 * m])))
-    hi = min(nb - 1, max(s_hi, int(z[2 * m + 1])))
+    lo, hi = evaluated_range(shift, x0s, dx, eps, nb, z[2 * m], z[2 * m + 1])
     # bins outside [lo, hi] that an earlier call may have written: only a band next to the range (module docstring)
     for i in range(nb0 + max(0, lo - ZERO_BAND), nb0 + lo):
         dy[i] = 0.0
@@ -134,10 +139,34 @@ def muscle_rhs(m, t, y, z, lmtc, vmtc, q, mp, cp, ip, dy, w):
     return fse
 
 
+@njit(cache=True, inline="always")
+def report_ranges(y, z, mp, cp, ws):
+    """Where this call's derivative can be non-zero, for the integrator (body.WS_N_DY, docs/model.md §8, §11.1).
+
+    Range 0 holds the shared states; muscle m has range 1 + 2m (lce, detachment) and 2 + 2m (the bins [lo, hi]
+    muscle_rhs evaluated; the band it zeroes and every other bin have derivative 0). Each range stays in its own
+    block of y, so the integrator's hulls of them never overlap.
+    """
+    sf, dx, eps = cp[CP_SF], cp[CP_DX], cp[CP_EPS]
+    ws[WS_N_DY] = 1 + 2 * NM
+    ws[WS_DY] = 0.0
+    ws[WS_DY + 1] = N_SHARED
+    for m in range(NM):
+        base = CP_MUS + MB * m
+        off, nb = int(cp[base + M_YOFF]), int(cp[base + M_NBINS])
+        lcerel = y[off + B_LCE] / mp[m, P.MP_LCEOPT]
+        shift = sf * (lcerel - cp[base + M_LCEREL0])
+        lo, hi = evaluated_range(shift, cp[base + M_X0], dx, eps, nb, z[2 * m], z[2 * m + 1])
+        r = WS_DY + 2 + 4 * m
+        ws[r], ws[r + 1] = off, off + B_BINS
+        ws[r + 2], ws[r + 3] = off + B_BINS + lo, off + B_BINS + hi + 1
+
+
 @njit(RHS_SIG, cache=True, **NO_REFCOUNT)
 def rhs(t, y, z, stim, sp, mp, cp, ip, dy, w, ws):
-    """The jump: skeleton, gamma, CE work and per muscle lce, detachment, bins, from the per-muscle functions."""
+    """The jump: skeleton, gamma, CE work and per muscle lce, detachment, bins; and where dy can be non-zero."""
     compose_jump(muscle_lcerel, muscle_rhs, t, y, z, stim, sp, mp, cp, ip, dy, w, ws)
+    report_ranges(y, z, mp, cp, ws)
 
 
 @njit(cache=True)
@@ -153,8 +182,8 @@ def muscle_advance(m, y1, z_new, lmtc, mp, cp, ip):
     if s_lo < 0 or s_hi > nb - 1:
         return ST_GRID_EXHAUSTED
     n = y1[off + B_BINS:off + B_BINS + nb]
-    lo = max(0, min(s_lo, int(z_new[2 * m])))
-    hi = min(nb - 1, max(s_hi, int(z_new[2 * m + 1])))
+    # the bins the rhs call at y1 evaluated (and reported): pruning changes y1 only there (docs/model.md §8)
+    lo, hi = evaluated_range(shift, x0s, dx, eps, nb, z_new[2 * m], z_new[2 * m + 1])
     nmax = 0.0
     sum_xn = 0.0
     for i in range(lo, hi + 1):

@@ -37,7 +37,7 @@ import numpy as np
 from numba import njit, types
 from numba.core.types import CompileResultWAP
 
-from .body import N_WS
+from .body import MAX_DY_RANGES, N_WS, WS_DY, WS_N_DY
 from .layout import (
     ADVANCE_TYPE,
     IV,
@@ -101,6 +101,8 @@ class Work(NamedTuple):
     stim: object
     cnt: object        # the driver's counters (C_*) and clocks (K_*)
     clk: object
+    rng: object        # Heun's index ranges of y (MAX_DY_RANGES x 2 each, [start, stop)): those a step updates,
+    acc: object        # and those the rhs calls since the last step's end reported (module docstring)
 
 
 @njit(cache=True)
@@ -108,9 +110,11 @@ def new_work(y_io, z_io, n_switch):
     """The buffers of one integration: copies of the initial state, zeroed derivatives and diagnostics."""
     ny = y_io.size
     # rhs may leave CE-specific w slots unwritten: the diagnostics start at 0
-    return Work(y_io.copy(), np.empty(ny), z_io.copy(), z_io.copy(), np.zeros((7, ny)), np.empty(ny), np.empty(ny),
+    # y1 starts as a copy of y: Heun writes it only inside its ranges (module docstring)
+    return Work(y_io.copy(), y_io.copy(), z_io.copy(), z_io.copy(), np.zeros((7, ny)), np.empty(ny), np.empty(ny),
                 np.empty((5, ny)), np.zeros(NW), np.zeros(NW), np.zeros(NW), np.empty(n_switch),
-                np.zeros(7, dtype=np.int64), np.zeros(3))
+                np.zeros(7, dtype=np.int64), np.zeros(3), np.zeros((MAX_DY_RANGES, 2), dtype=np.int64),
+                np.zeros((MAX_DY_RANGES, 2), dtype=np.int64))
 
 
 @njit(cache=True, inline="always")
@@ -168,6 +172,16 @@ def all_finite_sum(v):
     return s == 0.0
 
 
+@njit(cache=True, fastmath={"reassoc"}, **NO_REFCOUNT)
+def all_finite_ranges(v, rng, nr):
+    """True when every entry of v inside the first nr index ranges of rng is finite (as all_finite_sum)."""
+    s = 0.0
+    for j in range(nr):
+        for i in range(rng[j, 0], rng[j, 1]):
+            s += 0.0 * v[i]
+    return s == 0.0
+
+
 @njit(cache=True, inline="always")
 def all_finite(v):
     """True when every entry is finite."""
@@ -211,6 +225,40 @@ def track_motion(t0, v0, t1, v1, thr, t_motion):
 def grid_time(n, inv_dt, dt):
     """Time of uniform grid point n: n/N when N = 1/dt is an integer (exact decimals), else n dt."""
     return n / inv_dt if inv_dt > 0.0 else n * dt
+
+
+# -- Heun's index ranges: where the rhs calls reported a possibly non-zero derivative (module docstring) -----------
+
+@njit(cache=True, inline="always")
+def ranges_start(ws, ny, rng, acc):
+    """Both range sets from the first rhs call's report; returns their count (1, [0, ny), when the CE reports none)."""
+    nr = int(ws[WS_N_DY])
+    if nr == 0:
+        rng[0, 0], rng[0, 1] = 0, ny
+        return 1
+    for j in range(nr):
+        rng[j, 0] = acc[j, 0] = int(ws[WS_DY + 2 * j])
+        rng[j, 1] = acc[j, 1] = int(ws[WS_DY + 2 * j + 1])
+    return nr
+
+
+@njit(cache=True, inline="always")
+def ranges_widen(ws, rng, acc, nr):
+    """Widen both range sets to cover the last rhs call's report (range j: the hull of every call's range j)."""
+    for j in range(nr):
+        a, b = int(ws[WS_DY + 2 * j]), int(ws[WS_DY + 2 * j + 1])
+        rng[j, 0] = min(rng[j, 0], a)
+        rng[j, 1] = max(rng[j, 1], b)
+        acc[j, 0] = min(acc[j, 0], a)
+        acc[j, 1] = max(acc[j, 1], b)
+
+
+@njit(cache=True, inline="always")
+def ranges_next(ws, rng, acc, nr):
+    """At an accepted step's end: the next step updates what this step's calls reported; accumulate from the last."""
+    for j in range(nr):
+        rng[j, 0], rng[j, 1] = acc[j, 0], acc[j, 1]
+        acc[j, 0], acc[j, 1] = int(ws[WS_DY + 2 * j]), int(ws[WS_DY + 2 * j + 1])
 
 
 # -- the shared driver: start, record, snapshot, commit, finish ---------------------------------------------------
@@ -315,7 +363,8 @@ def heun_steps(rhs, advance, model, wk, y_io, z_io, t_switch, stim0, opts, iopts
     rec_dt, max_rec = opts[O_RECORD_DT], iopts[IO_MAX_REC]
     ny = y_io.size
     y, y1, z, z_new, k1, k2 = wk.y, wk.y1, wk.z, wk.z_new, wk.k[0], wk.k[1]
-    w0, w1, stim, cnt, clk = wk.w0, wk.w1, wk.stim, wk.cnt, wk.clk
+    w0, w1, stim, cnt, clk, rng, acc = wk.w0, wk.w1, wk.stim, wk.cnt, wk.clk, wk.rng, wk.acc
+    ws = model[4]
     t = 0.0
     n = 0
     if breakpoint_mode:
@@ -323,6 +372,8 @@ def heun_steps(rhs, advance, model, wk, y_io, z_io, t_switch, stim0, opts, iopts
     else:
         stims_stage(0.0, t_switch, stim0, stim)
     run_start(rhs, model, y, z, stim, opts, iopts, rec, snap, k1, w0, cnt, clk)
+    nr = ranges_start(ws, ny, rng, acc)
+    ranged = ws[WS_N_DY] > 0.0
     n_taken = 0
     while cnt[C_EVENT] == EV_NONE:
         t_next = grid_time(n + 1, inv_dt, dt)
@@ -338,25 +389,35 @@ def heun_steps(rhs, advance, model, wk, y_io, z_io, t_switch, stim0, opts, iopts
         h = t_next - t
         if not breakpoint_mode:
             stims_stage(t_next, t_switch, stim0, stim)
-        for i in range(ny):
-            y1[i] = y[i] + h * k1[i]
+        # every pass runs over the ranges rng only: outside them y1 = y already and k1 = k2 = 0 (module docstring)
+        for j in range(nr):
+            for i in range(rng[j, 0], rng[j, 1]):
+                y1[i] = y[i] + h * k1[i]
         call_rhs(rhs, model, t_next, y1, z, stim, k2, w1)
-        for i in range(ny):
-            y1[i] = y[i] + 0.5 * h * (k1[i] + k2[i])
+        if ranged:
+            ranges_widen(ws, rng, acc, nr)
+        for j in range(nr):
+            for i in range(rng[j, 0], rng[j, 1]):
+                y1[i] = y[i] + 0.5 * h * (k1[i] + k2[i])
         # derivative at the new point, with the STIM of the next step's first stage
         if breakpoint_mode:
             stims_from_step_start(t_next, t_switch, stim0, stim)
         call_rhs(rhs, model, t_next, y1, z, stim, k2, w1)
+        if ranged:
+            ranges_widen(ws, rng, acc, nr)
         cnt[C_RHS] += 2
-        if not (all_finite_sum(y1) and all_finite(w1)):
+        # the first step checks every state (the initial ones included), later steps only those that can change
+        finite = all_finite_ranges(y1, rng, nr) if n_taken > 0 else all_finite_sum(y1)
+        if not (finite and all_finite(w1)):
             run_stop(ST_NON_FINITE, t, cnt, clk)
             break
         t_end = t_next
         if takeoff and w1[W_FY] <= 0.0:
             cnt[C_EVENT] = EV_TAKEOFF
             frac = w0[W_FY] / (w0[W_FY] - w1[W_FY])
-            for i in range(ny):
-                y1[i] = y[i] + frac * (y1[i] - y[i])
+            for j in range(nr):
+                for i in range(rng[j, 0], rng[j, 1]):
+                    y1[i] = y[i] + frac * (y1[i] - y[i])
             t_end = t + frac * h
             call_rhs(rhs, model, t_end, y1, z, stim, k2, w1)
         if not run_commit(advance, model, t, y, t_end, y1, z, z_new, stim, w0, w1, opts, cnt, clk):
@@ -380,6 +441,8 @@ def heun_steps(rhs, advance, model, wk, y_io, z_io, t_switch, stim0, opts, iopts
         y, y1 = y1, y          # swap buffers instead of copying (the CE states can be 10^5 long)
         copy_into(w0, w1)
         k1, k2 = k2, k1
+        if ranged:
+            ranges_next(ws, rng, acc, nr)
         run_snapshot(snap, t, y, iopts, n_taken, cnt)
         if rec_dt > 0.0 and cnt[C_REC] < max_rec and t >= cnt[C_REC] * rec_dt - 1e-12 * rec_dt:
             record_row(rec, cnt[C_REC], t, y, w0)
