@@ -78,6 +78,36 @@ def support_range(shift, x0_start, dx, eps, nbins):
 
 
 @njit(cache=True, inline="always")
+def bin_kinetics(n, x, a, f1, g1, g2, g3, eps):
+    """model.huxley.bin_rate (dn/dt, g) in one chain of branches, inlined: the same operations bit for bit (A.2, A.3).
+
+    rate_f and rate_g each test x against the blend edges; here one chain picks the region, and on
+    [1 - eps, 1 + eps] the two blends share their cosine (the same expression of x in both).
+    """
+    if eps <= 0.0:
+        return bin_rate(n, x, a, f1, g1, g2, g3, eps)
+    if x < -eps:
+        f = 0.0
+        d = x + eps
+        g = g2 * (1.0 + d * d)
+    elif x < eps:
+        f = 0.0 if x <= -eps else 0.5 * f1 * (1.0 + math.cos(math.pi * (x - eps) / (2.0 * eps)))
+        g = 0.5 * ((g2 + g1) + (g2 - g1) * math.cos(math.pi * (x + eps) / (2.0 * eps)))
+    elif x <= 1.0 - eps:
+        f = f1
+        g = g1
+    elif x <= 1.0 + eps:
+        c = math.cos(math.pi * (x - 1.0 + eps) / (2.0 * eps))
+        f = 0.5 * f1 * (1.0 + c) if x < 1.0 + eps else 0.0
+        g = 0.5 * ((g3 + g1) - (g3 - g1) * c)
+    else:
+        f = 0.0
+        d = x - 1.0 - eps
+        g = g3 * (1.0 + d * d)
+    return a * f - (f + g) * n, g
+
+
+@njit(cache=True, inline="always")
 def evaluated_range(shift, x0s, dx, eps, nb, z_lo, z_hi):
     """Bins [lo, hi] an rhs call evaluates: the stored range (z_lo, z_hi) and the support at this shift, in the grid."""
     s_lo, s_hi = support_range(shift, x0s, dx, eps, nb)
@@ -116,7 +146,7 @@ def muscle_rhs(m, t, y, z, lmtc, vmtc, q, mp, cp, ip, dy, w):
     for i in range(lo, hi + 1):
         x = x0s + i * dx + shift
         ni = y[nb0 + i]
-        rate, g = bin_rate(ni, x, a, f1, g1, g2, g3, eps)
+        rate, g = bin_kinetics(ni, x, a, f1, g1, g2, g3, eps)
         dy[nb0 + i] = rate
         sum_n += ni
         sum_xn += x * ni
