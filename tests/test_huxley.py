@@ -5,12 +5,13 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 import pytest
+from numba import njit
 
 from jumpopt.config import MUSCLES, with_overrides
 from jumpopt.crossbridge import constant_velocity_force, steady_fv
 from jumpopt.model.hill import force_length
-from jumpopt.simulate import Simulator, ce_huxley, layout as L
-from jumpopt.simulate.body import N_WS
+from jumpopt.simulate import Simulator, ce_huxley, integrators as I, layout as L
+from jumpopt.simulate.body import N_WS, WS_DY, WS_N_DY
 
 from conftest import CONFIGS, load_phi0
 
@@ -178,3 +179,84 @@ def test_occupied_range_equals_full_sweep(p1_run, huxley_config):
         z, z_new = z_new, z
         y, k1, k2 = y1, k2, k1
     assert shrunk > 0                                   # the range moved: stale bins had to be zeroed
+
+
+def test_bin_kinetics_is_bin_rate_bit_for_bit():
+    """The inlined kinetics of the reference rhs equal model.huxley.bin_rate bit for bit, at the blend edges too (A.3)."""
+    from jumpopt.model.huxley import bin_rate
+    rng = np.random.default_rng(1)
+    for eps in (0.05, 0.0, 0.3):
+        edges = np.array([-eps, eps, 1.0 - eps, 1.0 + eps, 0.0, 1.0])
+        x = np.concatenate([np.linspace(-0.7, 1.7, 4001), edges, np.nextafter(edges, 9.0), np.nextafter(edges, -9.0)])
+        for xi in x:
+            n, a = rng.uniform(0.0, 1.0), rng.uniform(0.0, 1.0)
+            got = ce_huxley.bin_kinetics(n, xi, a, 943.0, 10.0, 3023.0, 1382.0, eps)
+            want = bin_rate(n, xi, a, 943.0, 10.0, 3023.0, 1382.0, eps)
+            assert np.array_equal(np.array(got).view(np.int64), np.array(want).view(np.int64)), (eps, xi)
+
+
+def _reported_mask(ws, ny):
+    """The states inside the ranges an rhs call reported (body.WS_N_DY), and whether the ranges are disjoint."""
+    mask = np.zeros(ny, dtype=int)
+    for j in range(int(ws[WS_N_DY])):
+        mask[int(ws[WS_DY + 2 * j]):int(ws[WS_DY + 2 * j + 1])] += 1
+    return mask > 0, mask.max() <= 1
+
+
+def test_derivative_is_zero_outside_the_reported_ranges(p1_run, huxley_config):
+    """From take-off (bins far below the support), 300 Heun steps with the integrator's two reused derivative buffers:
+    after every rhs call each derivative entry outside the ranges it reported is exactly 0, the ranges are disjoint and
+    a small part of y, and advance (pruning) changes the state only inside the last call's ranges (docs/model.md §8)."""
+    sim = Simulator(huxley_config)
+    cp, sp, mp, ip = sim.setup.cp, sim.arrays.sp, sim.mp.copy(), sim.arrays.ip
+    y, z = p1_run.state["y"].copy(), p1_run.state["z"].copy()
+    stim = np.ones(6)
+    k1, k2, z_new = np.zeros_like(y), np.zeros_like(y), z.copy()
+    w, ws = np.zeros(L.NW), np.zeros(N_WS)
+    h = 1e-5
+    ce_huxley.rhs(0.0, y, z, stim, sp, mp, cp, ip, k1, w, ws)
+    pruned = 0
+    for step in range(300):
+        y1 = y + h * k1
+        ce_huxley.rhs(0.0, y1, z, stim, sp, mp, cp, ip, k2, w, ws)
+        inside, disjoint = _reported_mask(ws, y.size)
+        assert disjoint and inside.sum() < 0.1 * y.size and inside[:L.N_SHARED].all()
+        assert not k2[~inside].any()
+        y1 = y + 0.5 * h * (k1 + k2)
+        ce_huxley.rhs(0.0, y1, z, stim, sp, mp, cp, ip, k2, w, ws)
+        inside, disjoint = _reported_mask(ws, y.size)
+        assert disjoint and not k2[~inside].any()
+        before = y1.copy()
+        assert ce_huxley.advance(0.0, y, h, y1, z, z_new, stim, sp, mp, cp, ip) == L.ST_OK
+        changed = before != y1
+        assert not changed[~inside].any()
+        pruned += int(changed.sum())
+        z, z_new = z_new, z
+        y, k1, k2 = y1, k2, k1
+    assert pruned > 0                                   # pruning happened, inside the ranges
+
+
+@njit(L.RHS_SIG, cache=True)
+def _rhs_reporting_no_ranges(t, y, z, stim, sp, mp, cp, ip, dy, w, ws):
+    """The reference rhs without its range report: Heun then updates and checks every state, as before."""
+    ce_huxley.rhs(t, y, z, stim, sp, mp, cp, ip, dy, w, ws)
+    ws[WS_N_DY] = 0.0
+
+
+def test_ranged_heun_steps_equal_full_steps(huxley_config):
+    """Heun over the reported ranges only gives every entry of the state, the trajectory and the n(x) snapshots of Heun
+    over all states bit for bit (P1 to take-off, and a pattern that runs out of grid; dx = 0.05 h, dt = 2e-5 s)."""
+    cfg = with_overrides(huxley_config, {"huxley.dx": 0.05, "integrator.dt": 2e-5, "huxley.snapshot_every": 50})
+    ranged, full = Simulator(cfg), Simulator(cfg)
+    full.rhs = I.first_class(_rhs_reporting_no_ranges, L.RHS_SIG)
+    statuses = []
+    for T in (None, (0.21, 0.03, 0.11, 0.4, 0.07, 0.33)):
+        a, b = ranged.run(T), full.run(T)
+        statuses.append(str(a.status))
+        assert a.status == b.status and a.n_steps == b.n_steps > 5000 and a.n_rhs == b.n_rhs
+        assert a.height == b.height and a.takeoff_time == b.takeoff_time
+        for key in ("y", "z"):
+            assert np.array_equal(a.state[key].view(np.int64), b.state[key].view(np.int64))
+        assert np.array_equal(a.trajectory.to_numpy().view(np.int64), b.trajectory.to_numpy().view(np.int64))
+        assert a.snapshots.equals(b.snapshots) and a.snapshots["t"].nunique() > 50
+    assert statuses == ["ok", "grid_exhausted"]

@@ -226,14 +226,20 @@ def muscle_advance(m, y1, z_new, lmtc, mp, cp, ip):
     if not abs(imbalance) <= MAX_IMBALANCE * mp[m, P.MP_FMAX]:
         return ST_DIVERGED
     threshold = prune * nmax
+    # prune below and above the support; only the lowest surviving bin below it and the highest above it can
+    # widen the stored range (every bin of the support lies inside the support +- SUPPORT_PAD anyway)
     first = nb
+    for i in range(lo, s_lo):
+        if abs(n[i]) < threshold:
+            n[i] = 0.0
+        elif n[i] != 0.0 and first == nb:
+            first = i
     last = -1
-    for i in range(lo, hi + 1):
-        if (i < s_lo or i > s_hi) and abs(n[i]) < threshold:
+    for i in range(s_hi + 1, hi + 1):
+        if abs(n[i]) < threshold:
             n[i] = 0.0
         elif n[i] != 0.0:
-            first = min(first, i)
-            last = max(last, i)
+            last = i
     # the stored range: non-zero bins, the support +- SUPPORT_PAD, and the old range shrunk by at most SHRINK
     first = min(first, s_lo - SUPPORT_PAD)
     last = max(last, s_hi + SUPPORT_PAD)
