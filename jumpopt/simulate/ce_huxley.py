@@ -20,7 +20,9 @@ After each accepted step `advance` sets n = 0 for bins outside the support below
 muscle's largest n (the stability trap of A.9: far bins with tiny n would grow under Heun) and stores
 the new range; it shrinks by at most SHRINK bins per end and step, so every bin written by a call of
 the last two steps lies within ZERO_BAND of the next call's range (the integrators write each
-derivative buffer at least once every two accepted steps).
+derivative buffer at least once every two accepted steps). Each rhs call reports where its derivative can be
+non-zero (the shared states, lce and detachment, the evaluated bins; body.WS_N_DY), so that Heun updates only those
+states (docs/model.md §8); pruning changes only bins of the last call's range.
 A run whose attachment region reaches the end of its grid stops with grid_exhausted; one whose force
 balance is off by more than 5 % Fmax (an unstable step: dt too large for the explicit scheme) stops
 with diverged instead of producing a false take-off from an exploded state.

@@ -11,6 +11,16 @@ decimal switch times are hit exactly). switch_mode 0 = "stage": STIM at each sta
 (the C-code lineage; first order in switch timing); 1 = "breakpoint": the grid also holds every
 switch time and all stages of a step use the value at the step's start, the right-hand limit
 (second order). Take-off: linear interpolation of F_y and of the state over the step (docs/model.md §9).
+Heun's ranges (docs/model.md §8): an rhs may report in its scratch (body.WS_N_DY: a count, then [start, stop)
+pairs of y indices) where the derivative it wrote can be non-zero; every entry of dy outside them must be 0, range j
+of every call must lie in a block of y of its own (the blocks disjoint), and advance may change y1 only inside the
+last call's ranges. Heun's passes (the two stage updates, the finiteness check, the take-off interpolation) then run
+over Work.rng only: range j is the hull of range j of the previous step's calls (where that step changed y, and
+where the derivative at this step's start is non-zero) and of this step's calls, widened after each call. Outside
+rng the two state buffers agree (y1 starts as a copy of y) and k1 = k2 = 0, so every state there keeps its value
+exactly as a pass over all states would leave it: the results are bit-identical. The first step checks every state
+for finiteness (the initial ones included). A CE that reports nothing (count 0) has the one range [0, ny); DOPRI5
+ignores the reports and passes over all states.
 
 Dormand-Prince 5(4) (Dormand & Prince 1980; dense output of Hairer, Norsett & Wanner, Solving ODEs I,
 §II.6): error per step controlled in the RMS norm with scale atol + rtol max(|y0|, |y1|); steps never

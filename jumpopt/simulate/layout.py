@@ -87,8 +87,9 @@ f8, i8 = types.float64, types.int64
 V = types.Array(f8, 1, "C")
 M2 = types.Array(f8, 2, "C")
 IV = types.Array(i8, 1, "C")
-# rhs(t, y, z, stim, sp, mp, cp, ip, dy, w, ws): writes every entry of dy = dy/dt and w (diagnostics, see above);
-# ws is the caller's scratch of body.N_WS floats (the rhs allocates nothing)
+# rhs(t, y, z, stim, sp, mp, cp, ip, dy, w, ws): writes dy = dy/dt and w (diagnostics, see above); ws is the
+# caller's scratch of body.N_WS floats (the rhs allocates nothing). Every entry of dy is written, unless the rhs
+# reports in ws (body.WS_N_DY) the index ranges outside which dy is 0 (integrators module docstring)
 RHS_SIG = types.void(f8, V, V, V, V, M2, V, IV, V, V, V)
 # advance(t0, y0, t1, y1, z, z_new, stim, sp, mp, cp, ip) -> status: exact update of z over an accepted step
 ADVANCE_SIG = i8(f8, V, f8, V, V, V, V, V, M2, V, IV)
