@@ -247,16 +247,24 @@ def test_ranged_heun_steps_equal_full_steps(huxley_config):
     """Heun over the reported ranges only gives every entry of the state, the trajectory and the n(x) snapshots of Heun
     over all states bit for bit (P1 to take-off, and a pattern that runs out of grid; dx = 0.05 h, dt = 2e-5 s)."""
     cfg = with_overrides(huxley_config, {"huxley.dx": 0.05, "integrator.dt": 2e-5, "huxley.snapshot_every": 50})
-    ranged, full = Simulator(cfg), Simulator(cfg)
-    full.rhs = I.first_class(_rhs_reporting_no_ranges, L.RHS_SIG)
+    ranged, full, plain = Simulator(cfg), Simulator(cfg), Simulator(cfg)
+    assert ranged.kernel is I.heun_ranged
+    full.rhs = I.first_class(_rhs_reporting_no_ranges, L.RHS_SIG)   # the ranged kernel, nothing reported
+    plain.kernel = I.METHODS["heun"].compiled()                      # the kernel that ignores the reports
     statuses = []
     for T in (None, (0.21, 0.03, 0.11, 0.4, 0.07, 0.33)):
-        a, b = ranged.run(T), full.run(T)
+        a, b, c = ranged.run(T), full.run(T), plain.run(T)
         statuses.append(str(a.status))
-        assert a.status == b.status and a.n_steps == b.n_steps > 5000 and a.n_rhs == b.n_rhs
-        assert a.height == b.height and a.takeoff_time == b.takeoff_time
-        for key in ("y", "z"):
-            assert np.array_equal(a.state[key].view(np.int64), b.state[key].view(np.int64))
-        assert np.array_equal(a.trajectory.to_numpy().view(np.int64), b.trajectory.to_numpy().view(np.int64))
-        assert a.snapshots.equals(b.snapshots) and a.snapshots["t"].nunique() > 50
+        _assert_same_run(a, c)
+        _assert_same_run(a, b)
     assert statuses == ["ok", "grid_exhausted"]
+
+
+def _assert_same_run(a, b):
+    """Two runs with the same status, counts, height, take-off, final state, trajectory and snapshots, bit for bit."""
+    assert a.status == b.status and a.n_steps == b.n_steps > 5000 and a.n_rhs == b.n_rhs
+    assert a.height == b.height and a.takeoff_time == b.takeoff_time
+    for key in ("y", "z"):
+        assert np.array_equal(a.state[key].view(np.int64), b.state[key].view(np.int64))
+    assert np.array_equal(a.trajectory.to_numpy().view(np.int64), b.trajectory.to_numpy().view(np.int64))
+    assert a.snapshots.equals(b.snapshots) and a.snapshots["t"].nunique() > 50

@@ -39,7 +39,7 @@ class Simulator:
         self.setup = self.ce.setup(config, self.arrays, self.init)
         ic = config.integrator
         self.method = I.METHODS[ic.method]
-        self.kernel = self.method.compiled()
+        self.kernel = self.method.compiled(self.setup.dy_ranges)
         self.rhs = I.first_class(self.ce.rhs, L.RHS_SIG)
         self.advance = I.first_class(self.ce.advance, L.ADVANCE_SIG)
         y0 = np.zeros(L.N_SHARED + self.setup.y_ce.size)

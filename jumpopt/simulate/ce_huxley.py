@@ -295,7 +295,7 @@ def setup(config, arrays, init):
     snap_off = int(cp[CP_MUS + MB * snap_m + M_YOFF])
     snap_idx = np.concatenate([[snap_off + B_LCE], snap_off + B_BINS + np.arange(int(cp[CP_MUS + MB * snap_m + M_NBINS]))])
     return CESetup(cp, np.concatenate(blocks), z, extra_columns=(("detach", W_DETACH), ("balance", W_BALANCE)),
-                   snap_idx=snap_idx.astype(np.int64), snap_every=hc.snapshot_every)
+                   snap_idx=snap_idx.astype(np.int64), snap_every=hc.snapshot_every, dy_ranges=True)
 
 
 def summarize(y, z, ce_setup):

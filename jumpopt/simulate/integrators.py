@@ -44,7 +44,7 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit, types
+from numba import literally, njit, types
 from numba.core.types import CompileResultWAP
 
 from .body import MAX_DY_RANGES, N_WS, WS_DY, WS_N_DY
@@ -111,8 +111,8 @@ class Work(NamedTuple):
     stim: object
     cnt: object        # the driver's counters (C_*) and clocks (K_*)
     clk: object
-    rng: object        # Heun's index ranges of y (MAX_DY_RANGES x 2 each, [start, stop)): those a step updates,
-    acc: object        # and those the rhs calls since the last step's end reported (module docstring)
+    rng: object        # Heun's index ranges of y, 2 x MAX_DY_RANGES x [start, stop): those a step updates, and
+                       # those the rhs calls since the end of the step before reported (module docstring)
 
 
 @njit(cache=True)
@@ -123,8 +123,7 @@ def new_work(y_io, z_io, n_switch):
     # y1 starts as a copy of y: Heun writes it only inside its ranges (module docstring)
     return Work(y_io.copy(), y_io.copy(), z_io.copy(), z_io.copy(), np.zeros((7, ny)), np.empty(ny), np.empty(ny),
                 np.empty((5, ny)), np.zeros(NW), np.zeros(NW), np.zeros(NW), np.empty(n_switch),
-                np.zeros(7, dtype=np.int64), np.zeros(3), np.zeros((MAX_DY_RANGES, 2), dtype=np.int64),
-                np.zeros((MAX_DY_RANGES, 2), dtype=np.int64))
+                np.zeros(7, dtype=np.int64), np.zeros(3), np.zeros((2, MAX_DY_RANGES, 2), dtype=np.int64))
 
 
 @njit(cache=True, inline="always")
@@ -271,6 +270,42 @@ def ranges_next(ws, rng, acc, nr):
         acc[j, 0], acc[j, 1] = int(ws[WS_DY + 2 * j]), int(ws[WS_DY + 2 * j + 1])
 
 
+@njit(cache=True, inline="always")
+def euler_stage(y1, y, h, k1, rng, nr, ranged):
+    """y1 = y + h k1 inside the ranges (over every state without them)."""
+    if ranged:
+        for j in range(nr):
+            for i in range(max(rng[j, 0], 0), rng[j, 1]):
+                y1[i] = y[i] + h * k1[i]
+    else:
+        for i in range(y.size):
+            y1[i] = y[i] + h * k1[i]
+
+
+@njit(cache=True, inline="always")
+def heun_stage(y1, y, h, k1, k2, rng, nr, ranged):
+    """y1 = y + h/2 (k1 + k2) inside the ranges (over every state without them)."""
+    if ranged:
+        for j in range(nr):
+            for i in range(max(rng[j, 0], 0), rng[j, 1]):
+                y1[i] = y[i] + 0.5 * h * (k1[i] + k2[i])
+    else:
+        for i in range(y.size):
+            y1[i] = y[i] + 0.5 * h * (k1[i] + k2[i])
+
+
+@njit(cache=True, inline="always")
+def interpolate_stage(y1, y, frac, rng, nr, ranged):
+    """y1 = y + frac (y1 - y) inside the ranges (over every state without them)."""
+    if ranged:
+        for j in range(nr):
+            for i in range(max(rng[j, 0], 0), rng[j, 1]):
+                y1[i] = y[i] + frac * (y1[i] - y[i])
+    else:
+        for i in range(y.size):
+            y1[i] = y[i] + frac * (y1[i] - y[i])
+
+
 # -- the shared driver: start, record, snapshot, commit, finish ---------------------------------------------------
 
 @njit(cache=True, **NO_REFCOUNT)
@@ -362,8 +397,10 @@ def run_finish(y, z, y_out, z_out, w0, opts, iopts, rec, cnt, clk, info):
 
 
 @njit(cache=True, **NO_REFCOUNT)
-def heun_steps(rhs, advance, model, wk, y_io, z_io, t_switch, stim0, opts, iopts, rec, snap, info):
-    """Heun's step loop on the buffers wk (allocates nothing)."""
+def heun_steps(rhs, advance, model, wk, y_io, z_io, t_switch, stim0, opts, iopts, rec, snap, info, ranged):
+    """Heun's step loop on the buffers wk (allocates nothing); with ranged (a compile-time constant: two kernels) over
+    the ranges the rhs reports ([0, ny) when it reports none)."""
+    literally(ranged)
     dt, t_max = opts[O_DT], opts[O_T_MAX]
     nd = 1.0 / dt
     inv_dt = round(nd) if abs(nd - round(nd)) < 1e-9 * nd else 0.0
@@ -373,7 +410,7 @@ def heun_steps(rhs, advance, model, wk, y_io, z_io, t_switch, stim0, opts, iopts
     rec_dt, max_rec = opts[O_RECORD_DT], iopts[IO_MAX_REC]
     ny = y_io.size
     y, y1, z, z_new, k1, k2 = wk.y, wk.y1, wk.z, wk.z_new, wk.k[0], wk.k[1]
-    w0, w1, stim, cnt, clk, rng, acc = wk.w0, wk.w1, wk.stim, wk.cnt, wk.clk, wk.rng, wk.acc
+    w0, w1, stim, cnt, clk, rng, acc = wk.w0, wk.w1, wk.stim, wk.cnt, wk.clk, wk.rng[0], wk.rng[1]
     ws = model[4]
     t = 0.0
     n = 0
@@ -383,7 +420,7 @@ def heun_steps(rhs, advance, model, wk, y_io, z_io, t_switch, stim0, opts, iopts
         stims_stage(0.0, t_switch, stim0, stim)
     run_start(rhs, model, y, z, stim, opts, iopts, rec, snap, k1, w0, cnt, clk)
     nr = ranges_start(ws, ny, rng, acc)
-    ranged = ws[WS_N_DY] > 0.0
+    reports = ws[WS_N_DY] > 0.0
     n_taken = 0
     while cnt[C_EVENT] == EV_NONE:
         t_next = grid_time(n + 1, inv_dt, dt)
@@ -400,24 +437,20 @@ def heun_steps(rhs, advance, model, wk, y_io, z_io, t_switch, stim0, opts, iopts
         if not breakpoint_mode:
             stims_stage(t_next, t_switch, stim0, stim)
         # every pass runs over the ranges rng only: outside them y1 = y already and k1 = k2 = 0 (module docstring)
-        for j in range(nr):
-            for i in range(rng[j, 0], rng[j, 1]):
-                y1[i] = y[i] + h * k1[i]
+        euler_stage(y1, y, h, k1, rng, nr, ranged)
         call_rhs(rhs, model, t_next, y1, z, stim, k2, w1)
-        if ranged:
+        if ranged and reports:
             ranges_widen(ws, rng, acc, nr)
-        for j in range(nr):
-            for i in range(rng[j, 0], rng[j, 1]):
-                y1[i] = y[i] + 0.5 * h * (k1[i] + k2[i])
+        heun_stage(y1, y, h, k1, k2, rng, nr, ranged)
         # derivative at the new point, with the STIM of the next step's first stage
         if breakpoint_mode:
             stims_from_step_start(t_next, t_switch, stim0, stim)
         call_rhs(rhs, model, t_next, y1, z, stim, k2, w1)
-        if ranged:
+        if ranged and reports:
             ranges_widen(ws, rng, acc, nr)
         cnt[C_RHS] += 2
         # the first step checks every state (the initial ones included), later steps only those that can change
-        finite = all_finite_ranges(y1, rng, nr) if n_taken > 0 else all_finite_sum(y1)
+        finite = all_finite_ranges(y1, rng, nr) if ranged and n_taken > 0 else all_finite_sum(y1)
         if not (finite and all_finite(w1)):
             run_stop(ST_NON_FINITE, t, cnt, clk)
             break
@@ -425,9 +458,7 @@ def heun_steps(rhs, advance, model, wk, y_io, z_io, t_switch, stim0, opts, iopts
         if takeoff and w1[W_FY] <= 0.0:
             cnt[C_EVENT] = EV_TAKEOFF
             frac = w0[W_FY] / (w0[W_FY] - w1[W_FY])
-            for j in range(nr):
-                for i in range(rng[j, 0], rng[j, 1]):
-                    y1[i] = y[i] + frac * (y1[i] - y[i])
+            interpolate_stage(y1, y, frac, rng, nr, ranged)
             t_end = t + frac * h
             call_rhs(rhs, model, t_end, y1, z, stim, k2, w1)
         if not run_commit(advance, model, t, y, t_end, y1, z, z_new, stim, w0, w1, opts, cnt, clk):
@@ -451,7 +482,7 @@ def heun_steps(rhs, advance, model, wk, y_io, z_io, t_switch, stim0, opts, iopts
         y, y1 = y1, y          # swap buffers instead of copying (the CE states can be 10^5 long)
         copy_into(w0, w1)
         k1, k2 = k2, k1
-        if ranged:
+        if ranged and reports:
             ranges_next(ws, rng, acc, nr)
         run_snapshot(snap, t, y, iopts, n_taken, cnt)
         if rec_dt > 0.0 and cnt[C_REC] < max_rec and t >= cnt[C_REC] * rec_dt - 1e-12 * rec_dt:
@@ -466,9 +497,16 @@ def heun_steps(rhs, advance, model, wk, y_io, z_io, t_switch, stim0, opts, iopts
 
 @njit(cache=True)               # compiled for INTEGRATOR_SIG on first use (Method.compiled)
 def heun(rhs, advance, model, y_io, z_io, t_switch, stim0, opts, iopts, rec, snap, info):
-    """Integrate with Heun's method (see module docstring); returns the status code."""
+    """Integrate with Heun's method over all states (see module docstring); returns the status code."""
     return heun_steps(rhs, advance, run_model(model), new_work(y_io, z_io, t_switch.size), y_io, z_io, t_switch, stim0,
-                      opts, iopts, rec, snap, info)
+                      opts, iopts, rec, snap, info, False)
+
+
+@njit(cache=True)               # compiled for INTEGRATOR_SIG on first use (Method.compiled)
+def heun_ranged(rhs, advance, model, y_io, z_io, t_switch, stim0, opts, iopts, rec, snap, info):
+    """Integrate with Heun's method over the ranges the rhs reports (see module docstring); returns the status code."""
+    return heun_steps(rhs, advance, run_model(model), new_work(y_io, z_io, t_switch.size), y_io, z_io, t_switch, stim0,
+                      opts, iopts, rec, snap, info, True)
 
 
 # Dormand-Prince 5(4) tableau
@@ -700,17 +738,20 @@ class Method(NamedTuple):
     kernel: object                   # the kernel's dispatcher (INTEGRATOR_SIG)
     fixed_step: bool                 # True: steps on the dt grid (record_dt is rounded to it)
     always_breakpoint: bool          # True: the STIM of a step is that of its start (switch_mode ignored)
+    ranged_kernel: object = None     # the kernel for a CE whose rhs reports its derivative's ranges (None: kernel)
 
-    def compiled(self):
-        """The kernel compiled for INTEGRATOR_SIG (loaded from the Numba cache when it is there), and only for it.
+    def compiled(self, ranged: bool = False):
+        """The kernel (the ranged one for a CE with CESetup.dy_ranges) compiled for INTEGRATOR_SIG only, loaded
+        from the Numba cache when it is there.
 
-        Lazy, so that importing jumpopt.simulate loads no kernel and a run loads only its method's.
+        Lazy, so that importing jumpopt.simulate loads no kernel and a run loads only the one it uses.
         """
-        if not self.kernel.overloads:
-            self.kernel.compile(INTEGRATOR_SIG.args)
-            self.kernel.disable_compile()          # any other argument types are an error, not a new compile
-        return self.kernel
+        kernel = self.ranged_kernel if ranged and self.ranged_kernel is not None else self.kernel
+        if not kernel.overloads:
+            kernel.compile(INTEGRATOR_SIG.args)
+            kernel.disable_compile()               # any other argument types are an error, not a new compile
+        return kernel
 
 
 # the integration methods by `integrator.method` (docs/model.md §8)
-METHODS = {"heun": Method(heun, True, False), "adaptive": Method(dopri5, False, True)}
+METHODS = {"heun": Method(heun, True, False, heun_ranged), "adaptive": Method(dopri5, False, True)}

@@ -29,6 +29,7 @@ class CESetup(NamedTuple):
     snap_idx: np.ndarray = np.zeros(0, dtype=np.int64)  # ODE states copied every snap_every steps
     snap_every: int = 0
     max_step: float = np.inf       # s, largest step the adaptive integrator may take
+    dy_ranges: bool = False        # True: the rhs reports its derivative's ranges (body.WS_N_DY): Heun's ranged kernel
 
 
 class CEModel(NamedTuple):
