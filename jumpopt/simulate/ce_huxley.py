@@ -20,7 +20,9 @@ After each accepted step `advance` sets n = 0 for bins outside the support below
 muscle's largest n (the stability trap of A.9: far bins with tiny n would grow under Heun) and stores
 the new range; it shrinks by at most SHRINK bins per end and step, so every bin written by a call of
 the last two steps lies within ZERO_BAND of the next call's range (the integrators write each
-derivative buffer at least once every two accepted steps).
+derivative buffer at least once every two accepted steps). Each rhs call reports where its derivative can be
+non-zero (the shared states, lce and detachment, the evaluated bins; body.WS_N_DY), so that Heun updates only those
+states (docs/model.md §8); pruning changes only bins of the last call's range.
 A run whose attachment region reaches the end of its grid stops with grid_exhausted; one whose force
 balance is off by more than 5 % Fmax (an unstable step: dt too large for the explicit scheme) stops
 with diverged instead of producing a false take-off from an exploded state.
@@ -36,7 +38,7 @@ from ..config import MUSCLES
 from ..model import params as P
 from ..model.hill import force_length
 from ..model.huxley import HuxleyRates, bin_grid, bin_rate, force_normaliser, n_iso_vec
-from .body import compose_jump, mtc_springs, muscle_geometry
+from .body import WS_DY, WS_N_DY, compose_jump, mtc_springs, muscle_geometry
 from .layout import (
     ADVANCE_SIG,
     N_SHARED,
@@ -77,6 +79,43 @@ def support_range(shift, x0_start, dx, eps, nbins):
     return lo, hi
 
 
+@njit(cache=True, inline="always")
+def bin_kinetics(n, x, a, f1, g1, g2, g3, eps):
+    """model.huxley.bin_rate (dn/dt, g) in one chain of branches, inlined: the same operations bit for bit (A.2, A.3).
+
+    rate_f and rate_g each test x against the blend edges; here one chain picks the region, and on
+    [1 - eps, 1 + eps] the two blends share their cosine (the same expression of x in both).
+    """
+    if eps <= 0.0:
+        return bin_rate(n, x, a, f1, g1, g2, g3, eps)
+    if x < -eps:
+        f = 0.0
+        d = x + eps
+        g = g2 * (1.0 + d * d)
+    elif x < eps:
+        f = 0.0 if x <= -eps else 0.5 * f1 * (1.0 + math.cos(math.pi * (x - eps) / (2.0 * eps)))
+        g = 0.5 * ((g2 + g1) + (g2 - g1) * math.cos(math.pi * (x + eps) / (2.0 * eps)))
+    elif x <= 1.0 - eps:
+        f = f1
+        g = g1
+    elif x <= 1.0 + eps:
+        c = math.cos(math.pi * (x - 1.0 + eps) / (2.0 * eps))
+        f = 0.5 * f1 * (1.0 + c) if x < 1.0 + eps else 0.0
+        g = 0.5 * ((g3 + g1) - (g3 - g1) * c)
+    else:
+        f = 0.0
+        d = x - 1.0 - eps
+        g = g3 * (1.0 + d * d)
+    return a * f - (f + g) * n, g
+
+
+@njit(cache=True, inline="always")
+def evaluated_range(shift, x0s, dx, eps, nb, z_lo, z_hi):
+    """Bins [lo, hi] an rhs call evaluates: the stored range (z_lo, z_hi) and the support at this shift, in the grid."""
+    s_lo, s_hi = support_range(shift, x0s, dx, eps, nb)
+    return max(0, min(s_lo, int(z_lo))), min(nb - 1, max(s_hi, int(z_hi)))
+
+
 @njit(cache=True)
 def muscle_lcerel(m, y, z, mp, cp):
     """lcerel of muscle m (from its lce state)."""
@@ -96,9 +135,7 @@ def muscle_rhs(m, t, y, z, lmtc, vmtc, q, mp, cp, ip, dy, w):
     shift = sf * (lcerel - cp[base + M_LCEREL0])
     a = q * force_length(lcerel, mp[m, P.MP_WIDTH], ip[P.IP_FL], mp[m, P.MP_FL_FLOOR])
     nb0 = off + B_BINS
-    s_lo, s_hi = support_range(shift, x0s, dx, eps, nb)
-    lo = max(0, min(s_lo, int(z[2 * m])))
-    hi = min(nb - 1, max(s_hi, int(z[2 * m + 1])))
+    lo, hi = evaluated_range(shift, x0s, dx, eps, nb, z[2 * m], z[2 * m + 1])
     # bins outside [lo, hi] that an earlier call may have written: only a band next to the range (module docstring)
     for i in range(nb0 + max(0, lo - ZERO_BAND), nb0 + lo):
         dy[i] = 0.0
@@ -111,7 +148,7 @@ def muscle_rhs(m, t, y, z, lmtc, vmtc, q, mp, cp, ip, dy, w):
     for i in range(lo, hi + 1):
         x = x0s + i * dx + shift
         ni = y[nb0 + i]
-        rate, g = bin_rate(ni, x, a, f1, g1, g2, g3, eps)
+        rate, g = bin_kinetics(ni, x, a, f1, g1, g2, g3, eps)
         dy[nb0 + i] = rate
         sum_n += ni
         sum_xn += x * ni
@@ -134,10 +171,34 @@ def muscle_rhs(m, t, y, z, lmtc, vmtc, q, mp, cp, ip, dy, w):
     return fse
 
 
+@njit(cache=True, inline="always")
+def report_ranges(y, z, mp, cp, ws):
+    """Where this call's derivative can be non-zero, for the integrator (body.WS_N_DY, docs/model.md §8, §11.1).
+
+    Range 0 holds the shared states; muscle m has range 1 + 2m (lce, detachment) and 2 + 2m (the bins [lo, hi]
+    muscle_rhs evaluated; the band it zeroes and every other bin have derivative 0). Each range stays in its own
+    block of y, so the integrator's hulls of them never overlap.
+    """
+    sf, dx, eps = cp[CP_SF], cp[CP_DX], cp[CP_EPS]
+    ws[WS_N_DY] = 1 + 2 * NM
+    ws[WS_DY] = 0.0
+    ws[WS_DY + 1] = N_SHARED
+    for m in range(NM):
+        base = CP_MUS + MB * m
+        off, nb = int(cp[base + M_YOFF]), int(cp[base + M_NBINS])
+        lcerel = y[off + B_LCE] / mp[m, P.MP_LCEOPT]
+        shift = sf * (lcerel - cp[base + M_LCEREL0])
+        lo, hi = evaluated_range(shift, cp[base + M_X0], dx, eps, nb, z[2 * m], z[2 * m + 1])
+        r = WS_DY + 2 + 4 * m
+        ws[r], ws[r + 1] = off, off + B_BINS
+        ws[r + 2], ws[r + 3] = off + B_BINS + lo, off + B_BINS + hi + 1
+
+
 @njit(RHS_SIG, cache=True, **NO_REFCOUNT)
 def rhs(t, y, z, stim, sp, mp, cp, ip, dy, w, ws):
-    """The jump: skeleton, gamma, CE work and per muscle lce, detachment, bins, from the per-muscle functions."""
+    """The jump: skeleton, gamma, CE work and per muscle lce, detachment, bins; and where dy can be non-zero."""
     compose_jump(muscle_lcerel, muscle_rhs, t, y, z, stim, sp, mp, cp, ip, dy, w, ws)
+    report_ranges(y, z, mp, cp, ws)
 
 
 @njit(cache=True)
@@ -153,8 +214,8 @@ def muscle_advance(m, y1, z_new, lmtc, mp, cp, ip):
     if s_lo < 0 or s_hi > nb - 1:
         return ST_GRID_EXHAUSTED
     n = y1[off + B_BINS:off + B_BINS + nb]
-    lo = max(0, min(s_lo, int(z_new[2 * m])))
-    hi = min(nb - 1, max(s_hi, int(z_new[2 * m + 1])))
+    # the bins the rhs call at y1 evaluated (and reported): pruning changes y1 only there (docs/model.md §8)
+    lo, hi = evaluated_range(shift, x0s, dx, eps, nb, z_new[2 * m], z_new[2 * m + 1])
     nmax = 0.0
     sum_xn = 0.0
     for i in range(lo, hi + 1):
@@ -167,14 +228,20 @@ def muscle_advance(m, y1, z_new, lmtc, mp, cp, ip):
     if not abs(imbalance) <= MAX_IMBALANCE * mp[m, P.MP_FMAX]:
         return ST_DIVERGED
     threshold = prune * nmax
+    # prune below and above the support; only the lowest surviving bin below it and the highest above it can
+    # widen the stored range (every bin of the support lies inside the support +- SUPPORT_PAD anyway)
     first = nb
+    for i in range(lo, s_lo):
+        if abs(n[i]) < threshold:
+            n[i] = 0.0
+        elif n[i] != 0.0 and first == nb:
+            first = i
     last = -1
-    for i in range(lo, hi + 1):
-        if (i < s_lo or i > s_hi) and abs(n[i]) < threshold:
+    for i in range(s_hi + 1, hi + 1):
+        if abs(n[i]) < threshold:
             n[i] = 0.0
         elif n[i] != 0.0:
-            first = min(first, i)
-            last = max(last, i)
+            last = i
     # the stored range: non-zero bins, the support +- SUPPORT_PAD, and the old range shrunk by at most SHRINK
     first = min(first, s_lo - SUPPORT_PAD)
     last = max(last, s_hi + SUPPORT_PAD)
@@ -228,7 +295,7 @@ def setup(config, arrays, init):
     snap_off = int(cp[CP_MUS + MB * snap_m + M_YOFF])
     snap_idx = np.concatenate([[snap_off + B_LCE], snap_off + B_BINS + np.arange(int(cp[CP_MUS + MB * snap_m + M_NBINS]))])
     return CESetup(cp, np.concatenate(blocks), z, extra_columns=(("detach", W_DETACH), ("balance", W_BALANCE)),
-                   snap_idx=snap_idx.astype(np.int64), snap_every=hc.snapshot_every)
+                   snap_idx=snap_idx.astype(np.int64), snap_every=hc.snapshot_every, dy_ranges=True)
 
 
 def summarize(y, z, ce_setup):
