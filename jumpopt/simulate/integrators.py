@@ -20,7 +20,8 @@ where the derivative at this step's start is non-zero) and of this step's calls,
 rng the two state buffers agree (y1 starts as a copy of y) and k1 = k2 = 0, so every state there keeps its value
 exactly as a pass over all states would leave it: the results are bit-identical. The first step checks every state
 for finiteness (the initial ones included). A CE that reports nothing (count 0) has the one range [0, ny); DOPRI5
-ignores the reports and passes over all states.
+ignores the reports and passes over all states. The step loop is compiled twice from one source (a compile-time
+flag): `heun` over all states, `heun_ranged` over the ranges, which the Simulator picks for CESetup.dy_ranges.
 
 Dormand-Prince 5(4) (Dormand & Prince 1980; dense output of Hairer, Norsett & Wanner, Solving ODEs I,
 §II.6): error per step controlled in the RMS norm with scale atol + rtol max(|y0|, |y1|); steps never
