@@ -44,7 +44,9 @@ def test_hill_step_loop_allocates_nothing():
     for method in ("adaptive", "heun"):
         (a1, s1), (a2, s2) = counts[f"{method} P1"], counts[f"{method} P2"]
         assert s1 != s2                       # two different numbers of steps ...
-        assert a1 == a2 <= 30                 # ... the same few allocations (the buffers of one integration)
+        # ... the same few allocations: the buffers of one integration (31 since the W step's two matrices and
+        # Heun's range table joined the 28 of before)
+        assert a1 == a2 <= 31
     assert counts["heun P1"][1] > 100 * counts["heun P1"][0]
 
 
