@@ -559,6 +559,18 @@ def event_value(kind, rhs, model, t, y, z, stim, dy, w, opts):
     return w[W_FY] if kind == EV_TAKEOFF else guard_margin(w, opts[O_LCEREL_MIN], opts[O_LCEREL_MAX])
 
 
+@njit(cache=True, inline="always")
+def illinois_bracket(theta, gt, a, b, ga, gb, side):
+    """The Illinois method's new bracket (a, b, g(a), g(b), side) after the event function's value gt at theta."""
+    if gt > 0.0:
+        if side == 1:
+            gb *= 0.5
+        return theta, b, gt, gb, 1
+    if side == -1:
+        ga *= 0.5
+    return a, theta, ga, gt, -1
+
+
 @njit(cache=True, **NO_REFCOUNT)
 def locate_event(kind, rhs, model, t0, h, g0, g1, cont, z, stim, ytmp, dy, w, opts):
     """Illinois root of the event function on the dense output in (t0, t0 + h]; returns theta (|dt| < 1e-10 s)."""
@@ -572,16 +584,7 @@ def locate_event(kind, rhs, model, t0, h, g0, g1, cont, z, stim, ytmp, dy, w, op
             theta = 0.5 * (a + b)
         dense_eval(cont, theta, ytmp)
         gt = event_value(kind, rhs, model, t0 + theta * h, ytmp, z, stim, dy, w, opts)
-        if gt > 0.0:
-            a, ga = theta, gt
-            if side == 1:
-                gb *= 0.5
-            side = 1
-        else:
-            b, gb = theta, gt
-            if side == -1:
-                ga *= 0.5
-            side = -1
+        a, b, ga, gb, side = illinois_bracket(theta, gt, a, b, ga, gb, side)
         if (b - a) * h < 1e-10:
             break
     return b
@@ -794,16 +797,7 @@ def locate_event_w(kind, rhs, model, t0, h, g0, g1, y, z, stim, k, jd, jc, n_blo
             theta = 0.5 * (a + b)
         rosw_step(rhs, model, t0, theta * h, t0 + theta * h, y, z, stim, k, jd, jc, n_block, ys, ytmp, w)
         gt = event_value(kind, rhs, model, t0 + theta * h, ytmp, z, stim, k[5], w, opts)
-        if gt > 0.0:
-            a, ga = theta, gt
-            if side == 1:
-                gb *= 0.5
-            side = 1
-        else:
-            b, gb = theta, gt
-            if side == -1:
-                ga *= 0.5
-            side = -1
+        a, b, ga, gb, side = illinois_bracket(theta, gt, a, b, ga, gb, side)
         if (b - a) * h < 1e-10:
             break
     return b
