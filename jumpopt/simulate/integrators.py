@@ -560,6 +560,13 @@ def event_value(kind, rhs, model, t, y, z, stim, dy, w, opts):
 
 
 @njit(cache=True, inline="always")
+def illinois_theta(a, b, ga, gb):
+    """The next trial point of the Illinois method in (a, b): the secant root, or the midpoint when it falls outside."""
+    theta = b - gb * (b - a) / (gb - ga) if gb != ga else 0.5 * (a + b)
+    return theta if a < theta < b else 0.5 * (a + b)
+
+
+@njit(cache=True, inline="always")
 def illinois_bracket(theta, gt, a, b, ga, gb, side):
     """The Illinois method's new bracket (a, b, g(a), g(b), side) after the event function's value gt at theta."""
     if gt > 0.0:
@@ -579,9 +586,7 @@ def locate_event(kind, rhs, model, t0, h, g0, g1, cont, z, stim, ytmp, dy, w, op
     side = 0
     theta = 1.0
     for _ in range(200):
-        theta = b - gb * (b - a) / (gb - ga) if gb != ga else 0.5 * (a + b)
-        if not (a < theta < b):
-            theta = 0.5 * (a + b)
+        theta = illinois_theta(a, b, ga, gb)
         dense_eval(cont, theta, ytmp)
         gt = event_value(kind, rhs, model, t0 + theta * h, ytmp, z, stim, dy, w, opts)
         a, b, ga, gb, side = illinois_bracket(theta, gt, a, b, ga, gb, side)
@@ -792,9 +797,7 @@ def locate_event_w(kind, rhs, model, t0, h, g0, g1, y, z, stim, k, jd, jc, n_blo
     side = 0
     theta = 1.0
     for _ in range(200):
-        theta = b - gb * (b - a) / (gb - ga) if gb != ga else 0.5 * (a + b)
-        if not (a < theta < b):
-            theta = 0.5 * (a + b)
+        theta = illinois_theta(a, b, ga, gb)
         rosw_step(rhs, model, t0, theta * h, t0 + theta * h, y, z, stim, k, jd, jc, n_block, ys, ytmp, w)
         gt = event_value(kind, rhs, model, t0 + theta * h, ytmp, z, stim, k[5], w, opts)
         a, b, ga, gb, side = illinois_bracket(theta, gt, a, b, ga, gb, side)
