@@ -64,9 +64,9 @@ def measure(pool, items, repeats: int) -> dict:
                      len({r["worker"] for r in recs})))
     wall, bare, cpu, used = sorted(runs)[len(runs) // 2]
     n = len(items)
-    n_tasks = -(-n // pool.chunk_size(n))
+    n_tasks = len(pool.chunk_sizes(n))
     overhead = (wall * pool.workers - bare) / n
-    return {"workers": pool.workers, "workers_used": used, "chunksize": pool.chunk_size(n), "tasks": n_tasks,
+    return {"workers": pool.workers, "workers_used": used, "chunksize": max(pool.chunk_sizes(n)), "tasks": n_tasks,
             "wall_s": wall, "simulations_per_s": n / wall, "bare_ms_per_sim": 1e3 * bare / n,
             "cpu_ms_per_sim": 1e3 * cpu / n, "contention": bare / cpu,
             "overhead_ms_per_sim": 1e3 * overhead, "overhead_ms_per_task": 1e3 * overhead * n / n_tasks,

@@ -291,8 +291,9 @@ class RunConfig:
     workers: int = 0                  # processes or Dask workers to start; 0: os.cpu_count()
     scheduler: str = ""               # Dask scheduler address (e.g. "tcp://host:8786"); "": a LocalCluster
     connect_timeout: float = 10.0     # s, to reach the Dask scheduler
-    chunksize: int = 0                # simulations per task; 0: about 8 tasks per worker and generation
+    chunksize: int = 0                # simulations per task; 0: guided (long tasks first, single ones last)
     retries: int = 3                  # resubmissions of a generation's lost tasks after a worker dies
+    checkpoint_seconds: float = 1.0   # s between commits (summary, checkpoint, best.json); 0: every generation
     progress: bool = True             # tqdm progress bar on stderr
     memory_limit_gb: float | None = None  # GiB the config may need (jumpopt.memory); None: half the machine's
 
@@ -307,6 +308,9 @@ class RunConfig:
         _positive(f"{p}.connect_timeout", self.connect_timeout)
         _integer(f"{p}.chunksize", self.chunksize, 0)
         _integer(f"{p}.retries", self.retries, 0)
+        if not (isinstance(self.checkpoint_seconds, (int, float)) and math.isfinite(self.checkpoint_seconds)
+                and self.checkpoint_seconds >= 0):
+            raise ConfigError(f"{p}.checkpoint_seconds: expected a number >= 0, got {self.checkpoint_seconds!r}")
         if self.memory_limit_gb is not None:
             _positive(f"{p}.memory_limit_gb", self.memory_limit_gb)
         if self.scheduler and self.executor != "dask":

@@ -75,6 +75,8 @@ def test_overrides(hill_config):
         with_overrides(hill_config, {"integrator.dt": "x"})
     with pytest.raises(ConfigError, match="unknown section 'integ'"):
         with_overrides(hill_config, {"integ.dt": 1e-5})
+    with pytest.raises(ConfigError, match=r"^run.checkpoint_seconds: expected a number >= 0, got -1.0$"):
+        with_overrides(hill_config, {"run.checkpoint_seconds": -1})
     assert parse_value("1e-5") == 1e-5 and parse_value("heun") == "heun" and parse_value("[1, 2]") == [1, 2]
     assert parse_value("true") is True
     assert parse_value("/tmp/rates.toml") == "/tmp/rates.toml" and parse_value("data/a-b_c.toml") == "data/a-b_c.toml"

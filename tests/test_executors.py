@@ -45,15 +45,17 @@ def test_pool_keeps_submission_order_and_warms_parent_first(tmp_path):
     log = tmp_path / "warm.log"
     with ProcessPool(Slow(24, str(log)), workers=2, chunksize=3) as pool:
         out = pool.map(range(24))
-        assert pool.chunk_size(24) == 3
+        assert pool.chunk_sizes(24) == [3] * 8
     assert [i for i, _ in out] == list(range(24))
     pids = {pid for _, pid in out}
     assert 1 <= len(pids) <= 2 and os.getpid() not in pids
     warmed = [int(line) for line in log.read_text().split()]
     assert warmed[0] == os.getpid() and pids <= set(warmed[1:])
     assert SerialPool(Slow(3)).map([2, 0, 1]) == [(2, os.getpid()), (0, os.getpid()), (1, os.getpid())]
-    assert SerialPool(Slow(1)).chunk_size(100) == 100                    # serial: one task per batch
-    assert Pool(Slow(1), SerialExecutor(), workers=2).chunk_size(100) == 7    # about 8 tasks per worker
+    assert SerialPool(Slow(1)).chunk_sizes(100) == [100]                  # serial: one task per batch
+    guided = Pool(Slow(1), SerialExecutor(), workers=2).chunk_sizes(100)   # a quarter of what is left, then ones
+    assert guided == [25, 19, 14, 11, 8, 6, 5, 3, 3, 2, 1, 1, 1, 1] and sum(guided) == 100
+    assert Pool(Slow(1), SerialExecutor(), workers=2, chunksize=30).chunk_sizes(100) == [30, 30, 30, 10]
 
 
 def test_same_seed_same_run_on_every_executor(reference):

@@ -66,6 +66,22 @@ def test_ctrl_c_then_resume_equals_uninterrupted(setup):
     assert_same_run(root / "ctrl_c", ref)
 
 
+def test_ctrl_c_commits_the_last_finished_generation(setup):
+    """With commits throttled out of the run (checkpoint_seconds huge), Ctrl-C still commits every finished generation."""
+    cfg_file, root, ref = setup
+    config = with_overrides(_config(cfg_file, root, "throttled"), {"run.checkpoint_seconds": 1e9})
+    with pytest.raises(RunInterrupted) as info:
+        optimize(config, evaluator=InterruptAt(config, 40))
+    rd = RunDir(info.value.run_dir)
+    finished = len(list(rd.evaluations_dir.glob("gen_*.parquet")))
+    assert 0 < finished < GENERATIONS
+    assert info.value.generations == rd.committed_generations() == finished
+    assert len(rd.read_generations()) == finished and rd.read_best()["generations"] == finished
+    summary = optimize(config, resume=True)
+    assert summary["resumed_from"] == finished and summary["generations"] == GENERATIONS
+    assert_same_run(root / "throttled", ref)
+
+
 def _readable(path):
     """Every parquet, JSON and TOML file of the run directory parses."""
     for f in path.rglob("*.parquet"):
@@ -78,7 +94,7 @@ def _readable(path):
 
 def _cli(cfg_file, root, *extra):
     return [sys.executable, "-m", "jumpopt.cli", "optimize", str(cfg_file), "--executor", "serial",
-            "--runs-dir", str(root), "--name", "killed", "--no-progress", *extra]
+            "--runs-dir", str(root), "--name", "killed", "--no-progress", "--set", "run.checkpoint_seconds=0", *extra]
 
 
 def test_sigkill_at_three_generations_then_resume(setup):

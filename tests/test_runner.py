@@ -172,7 +172,7 @@ def test_hash_ignores_execution_fields(hill_config):
     h = config_hash(hill_config)
     for key, value in (("run.executor", "dask"), ("run.workers", 7), ("run.chunksize", 3), ("run.runs_dir", "x"),
                        ("run.name", "other"), ("run.progress", False), ("run.retries", 0),
-                       ("run.connect_timeout", 1.0)):
+                       ("run.connect_timeout", 1.0), ("run.checkpoint_seconds", 0.0)):
         ov = {key: value}
         if key == "run.executor":
             ov["run.scheduler"] = "tcp://somewhere:8786"

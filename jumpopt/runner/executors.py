@@ -106,7 +106,7 @@ class Pool:
 
     fn : picklable callable of one item (and optionally ``warm()``).
     executor : the Executor; workers : how many tasks run at once (sets the automatic chunk size).
-    chunksize : items per task; 0 = ceil(n / (8 workers)) for a batch of n.
+    chunksize : items per task; 0 = guided (each task a 1/(2 workers) share of what is left; `chunk_sizes`).
     retries : resubmissions of lost chunks per batch before `ExecutorError`.
     """
 
@@ -121,20 +121,29 @@ class Pool:
         self.retries = int(retries)
         self.restarts = 0     # workers lost and recovered over the pool's life
 
-    def chunk_size(self, n: int) -> int:
-        """Items per task for a batch of n."""
-        # about 8 tasks per worker: a batch's last task then holds few items, so the workers finish together
-        # (a GA mix with a few 50 ms stalls: 2-worker speed-up 1.89 with 4 tasks per worker, 1.98 with 8, from its
-        # rhs counts; docs/model.md §8)
-        return self.chunksize if self.chunksize > 0 else max(1, math.ceil(n / (8 * self.workers)))
+    def chunk_sizes(self, n: int) -> list[int]:
+        """Items per task for a batch of n, in submission order (they sum to n)."""
+        if self.chunksize > 0:
+            return [min(self.chunksize, n - i) for i in range(0, n, self.chunksize)]
+        # guided: each task takes 1/(2 workers) of what is left, so the first tasks are long (little overhead) and
+        # the last hold one item each (the workers finish together). Replayed from the logged simulation times of
+        # 1e5-simulation runs on 2 workers (0.2 ms per task): speed-up 1.95 (Hill) and 1.98 (huxley-fast), against
+        # 1.92 and 1.95 for 8 equal tasks per worker (docs/model.md §8.1)
+        sizes, left = [], n
+        while left > 0:
+            sizes.append(min(left, math.ceil(left / (2 * self.workers))))
+            left -= sizes[-1]
+        return sizes
 
     def map(self, items) -> list:
         """fn(item) for every item, in order; lost chunks are resubmitted."""
         items = list(items)
         if not items:
             return []
-        size = self.chunk_size(len(items))
-        chunks = [items[i:i + size] for i in range(0, len(items), size)]
+        chunks, start = [], 0
+        for size in self.chunk_sizes(len(items)):
+            chunks.append(items[start:start + size])
+            start += size
         out = [None] * len(chunks)
         todo = list(range(len(chunks)))
         losses = 0
@@ -186,8 +195,8 @@ class SerialPool(Pool):
     def __init__(self, fn, chunksize: int = 0, retries: int = 0):
         super().__init__(fn, SerialExecutor(), 1, chunksize, retries)
 
-    def chunk_size(self, n: int) -> int:
-        return self.chunksize if self.chunksize > 0 else n
+    def chunk_sizes(self, n: int) -> list[int]:
+        return super().chunk_sizes(n) if self.chunksize > 0 else [n]
 
 
 class ProcessPool(Pool):

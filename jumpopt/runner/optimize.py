@@ -21,7 +21,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 
 from .. import memory
 from ..config import MUSCLES, Config, config_hash, load_config
@@ -34,11 +33,7 @@ from .evaluator import RESULT_FIELDS, Evaluator
 from .executors import Pool, cpu_count, pool_from_config
 from .rundir import (
     CHECKPOINT_VERSION,
-    EVALUATION_COLUMNS,
-    GENERATION_COLUMNS,
-    GENERATION_TIMING_COLUMNS,
     SWITCH_COLUMNS,
-    TIMING_COLUMNS,
     BackgroundWriter,
     RunDir,
 )
@@ -138,6 +133,9 @@ class _Logger:
         self.t_last = time.perf_counter()
         self.t0 = self.t_last
         self.new_simulations = 0
+        self.commit_seconds = config.run.checkpoint_seconds
+        self.t_commit = -math.inf         # when the last commit was queued (perf_counter s)
+        self.pending = None               # the last generation's commit, when not queued yet
 
     def evaluate(self, pool: Pool):
         """The controller's evaluate: switch times (n, 6) -> fitness (n,), keeping the records."""
@@ -184,9 +182,11 @@ class _Logger:
             "wall_seconds": now - self.t_last})
         self.t_last = now
         self.new_simulations += report.new_evaluations
-        self.writer.submit(self._write_generations, list(self.gens))
-        self.writer.submit(self.rd.write_checkpoint, self.checkpoint(report.ga, report.state))
-        self.writer.submit(self.rd.write_best, self.best(report.ga, report.state))
+        # the commit (summary, checkpoint, best.json) of this generation: snapshot now (the optimiser moves on),
+        # queue it when run.checkpoint_seconds have passed since the last one; `commit_pending` queues the rest
+        self.pending = (list(self.gens), self.checkpoint(report.ga, report.state), self.best(report.ga, report.state))
+        if now - self.t_commit >= self.commit_seconds:
+            self.commit_pending()
         if self.bar is not None:
             self.bar.set_postfix_str(f"gen {g}  best {report.best.fitness:.5f} m  "
                                      f"{self.new_simulations / max(now - self.t0, 1e-9):.0f} sim/s", refresh=False)
@@ -194,11 +194,18 @@ class _Logger:
 
     def _write_generation(self, g: int, cols: dict) -> None:
         """evaluations/gen_g.parquet from its columns (in the writer thread)."""
-        self.rd.write_generation(g, pd.DataFrame(cols, columns=list(EVALUATION_COLUMNS + TIMING_COLUMNS)))
+        self.rd.write_generation(g, cols)
 
-    def _write_generations(self, rows: list) -> None:
-        """generations.parquet from the summary rows so far (in the writer thread)."""
-        self.rd.write_generations(pd.DataFrame(rows, columns=list(GENERATION_COLUMNS + GENERATION_TIMING_COLUMNS)))
+    def commit_pending(self) -> None:
+        """Queue the last generation's commit, if not queued yet: summary, checkpoint (the commit point), best."""
+        if self.pending is None:
+            return
+        rows, checkpoint, best = self.pending
+        self.pending = None
+        self.writer.submit(self.rd.write_generations, rows)
+        self.writer.submit(self.rd.write_checkpoint, checkpoint)
+        self.writer.submit(self.rd.write_best, best)
+        self.t_commit = time.perf_counter()
 
     def checkpoint(self, ga, state) -> dict:
         """The checkpoint data: GA state, controller state (memo in the logs) and the memo size."""
@@ -297,6 +304,7 @@ def optimize(config, *, executor=None, resume: bool = False, evaluator=None, pro
         finally:
             if bar is not None:
                 bar.close()
+            logger.commit_pending()   # the last finished generation is committed, also after Ctrl-C
             writer.close()   # every queued write lands (or its error is raised) before we go on
     except KeyboardInterrupt:
         raise RunInterrupted(rd.path, rd.committed_generations()) from None

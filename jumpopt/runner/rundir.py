@@ -6,17 +6,19 @@ Layout of ``<runs_dir>/<name>/``::
     config_hash                 16 hex digits: the hash of the config without [run] (config.science_dict)
     evaluations/gen_00000.parquet   one row per individual of generation 0, in population order ...
     generations.parquet         one row per generation (summary)
-    checkpoint.json             GA state + bit-generator state + controller state, after every generation
+    checkpoint.json             GA state + bit-generator state + controller state (the commit point)
     best.json                   the best individual so far (at the end: with the stop reason)
     best_trajectory.parquet     at the end: the best jump's recorded trajectory
     provenance.json             the code that made the run (`jumpopt.runner.provenance`)
 
 Every file is written to a temporary file beside it and renamed (`jumpopt.io`), so a kill at any
-moment leaves each file either as it was or complete. Per generation the order is: the evaluations
-file, the summary, then the checkpoint (the commit point), then best.json; a `BackgroundWriter`
-does these writes in that order in one thread while the next generation is evaluated. A resume continues from
-the checkpoint; files of later generations (written before a kill but not committed) are ignored
-and rewritten identically.
+moment leaves each file either as it was or complete. Every generation writes its evaluations file; a
+commit then writes the summary, the checkpoint (the commit point) and best.json of the last finished
+generation, at most every ``run.checkpoint_seconds`` (default 1 s; 0: every generation), and always at
+the end, after Ctrl-C and after an error. A `BackgroundWriter` does these writes in that order in one
+thread while the next generation is evaluated. A resume continues from the checkpoint; files of later
+generations (written before a kill but not committed) are ignored and rewritten identically, so a kill
+costs at most the last ``run.checkpoint_seconds`` of simulations.
 
 The checkpoint holds the controller state without its memo: the memo (genome -> fitness) is exactly
 the rows with ``cache_hit == False`` of the committed evaluation files, and is rebuilt from them on
@@ -39,7 +41,7 @@ import pandas as pd
 
 from ..config import MUSCLES, Config, config_hash, resolved_toml
 from ..errors import RunDirError
-from ..io import read_parquet, write_json_atomic, write_parquet_atomic, write_text_atomic
+from ..io import read_parquet, write_columns_atomic, write_json_atomic, write_parquet_atomic, write_text_atomic
 
 CHECKPOINT_VERSION = 1
 SWITCH_COLUMNS = tuple(f"t_{m}" for m in MUSCLES)
@@ -150,13 +152,15 @@ class RunDir:
             f.unlink(missing_ok=True)
 
     # -- per generation ----------------------------------------------------------------------
-    def write_generation(self, generation: int, frame: pd.DataFrame) -> None:
-        """evaluations/gen_NNNNN.parquet."""
-        write_parquet_atomic(self.generation_file(generation), frame)
+    def write_generation(self, generation: int, columns: dict) -> None:
+        """evaluations/gen_NNNNN.parquet from its columns (EVALUATION_COLUMNS + TIMING_COLUMNS, in order)."""
+        names = EVALUATION_COLUMNS + TIMING_COLUMNS
+        write_columns_atomic(self.generation_file(generation), {c: columns[c] for c in names})
 
-    def write_generations(self, frame: pd.DataFrame) -> None:
-        """generations.parquet (the whole summary so far)."""
-        write_parquet_atomic(self.generations_file, frame)
+    def write_generations(self, rows: list) -> None:
+        """generations.parquet (the whole summary so far) from its rows (dicts of GENERATION_COLUMNS + timing)."""
+        names = GENERATION_COLUMNS + GENERATION_TIMING_COLUMNS
+        write_columns_atomic(self.generations_file, {c: [r[c] for r in rows] for c in names})
 
     def write_checkpoint(self, data: dict) -> None:
         """checkpoint.json (compact JSON; the commit point of a generation)."""
