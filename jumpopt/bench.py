@@ -11,6 +11,7 @@ the other jump kernels (COMPILE_ONLY: the biophysical CE, full and moment form),
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import platform
@@ -124,18 +125,23 @@ def ga_throughput(n: int, repeats: int, workers=(1, 2)) -> dict:
     out = {"simulations_per_second": {}, "mix_cost_ratio": float(costs.mean() / good),
            "good_jump_ms": 1e3 * good, "mix_mean_ms": 1e3 * float(costs.mean()), "mix_statuses": statuses,
            "mix_ms_by_status": _by_status(sim, items, costs)}
+    # every pool is open at once and their passes alternate, so a change of the machine's speed hits them alike;
+    # the speed-up is the median of the passes' ratios
     evaluator = Evaluator(config)
-    for w in workers:
-        with ProcessPool(evaluator, workers=w) as pool:
+    with contextlib.ExitStack() as stack:
+        pools = {w: stack.enter_context(ProcessPool(evaluator, workers=w)) for w in workers}
+        for w, pool in pools.items():
             pool.map(items[: 4 * w])
-            walls = []
-            for _ in range(max(1, repeats // 3)):
+        walls: dict = {w: [] for w in workers}
+        for _ in range(max(1, repeats // 3)):
+            for w, pool in pools.items():
                 t0 = time.perf_counter()
                 pool.map(items)
-                walls.append(time.perf_counter() - t0)
-        out["simulations_per_second"][str(w)] = len(items) / float(np.median(walls))
-    if "1" in out["simulations_per_second"] and "2" in out["simulations_per_second"]:
-        out["speedup_2_over_1"] = out["simulations_per_second"]["2"] / out["simulations_per_second"]["1"]
+                walls[w].append(time.perf_counter() - t0)
+    for w in workers:
+        out["simulations_per_second"][str(w)] = len(items) / float(np.median(walls[w]))
+    if 1 in walls and 2 in walls:
+        out["speedup_2_over_1"] = float(np.median(np.array(walls[1]) / np.array(walls[2])))
     return out
 
 
