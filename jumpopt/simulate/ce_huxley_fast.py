@@ -28,11 +28,11 @@ import math
 import numpy as np
 from numba import njit
 
-from ..model import params as P
+from ..model import activation as act, params as P
 from ..model.hill import force_length
 from ..model.huxley import HuxleyRates, n_iso_vec, rate_f, rate_g, rates_fused
 from ..model.tendon import spring_force, spring_stiffness
-from .body import active_state, compose_jump, muscle_geometry
+from .body import compose_jump
 from .layout import (
     ADVANCE_SIG,
     NM,
@@ -46,6 +46,8 @@ from .layout import (
     W_FSE,
     W_LCEREL,
     W_VCEREL,
+    Y_GAMMA,
+    Y_PHI,
     Y_WORK,
 )
 from .lce_balance import flush, solve_lce_closed
@@ -445,19 +447,35 @@ def muscle_advance(m, t0, t1, z, z_new, lmtc, q1, mp, cp, ip):
     return ST_OK
 
 
-@njit(ADVANCE_SIG, cache=True)
+@njit(cache=True, inline="always")
+def muscle_lmtc(y, mp, m):
+    """MTC length of muscle m (m) from the segment angles: model.geometry.mtc_kinematics_into's sum, same operations."""
+    lmtc = 0.0
+    for j in range(3):
+        rel = y[Y_PHI + j + 1] - y[Y_PHI + j]
+        a1, a2 = mp[m, P.MP_A1 + j], mp[m, P.MP_A2 + j]
+        lmtc += mp[m, P.MP_A0 + j] + (a1 + a2 * rel) * rel
+    return lmtc
+
+
+@njit(cache=True, inline="always")
+def muscle_q(y, lcerel, mp, ip, m):
+    """Active state q of muscle m from gamma (body.active_state_into's formulas; Hatze needs lcerel), docs/model.md §5."""
+    gamma = y[Y_GAMMA + m]
+    if ip[P.IP_ACTIVATION] == P.ACT_LEMAIRE:
+        return act.lemaire_q(gamma, mp[m, P.MP_ACT_K], mp[m, P.MP_ACT_N], mp[m, P.MP_QMIN])
+    rho = act.hatze_rho(lcerel, mp[m, P.MP_GETAL], mp[m, P.MP_RLDAK], mp[m, P.MP_INTS])
+    return act.hatze_q(gamma, rho, mp[m, P.MP_Q0_HATZE], mp[m, P.MP_EXPHAT])
+
+
+@njit(ADVANCE_SIG, cache=True, **NO_REFCOUNT)
 def advance(t0, y0, t1, y1, z, z_new, stim, sp, mp, cp, ip):
-    """Exact update of every window bin over the accepted step, lce from force balance, window upkeep."""
+    """Exact update of every window bin over the accepted step, lce from force balance, window upkeep (no allocation)."""
     wcap = int(cp[CP_WCAP])
-    lmtc, _, _ = muscle_geometry(y1, mp)
-    lcerel1 = np.empty(NM)
-    for m in range(NM):
-        lcerel1[m] = z[block(m, wcap) + H_LCE] / mp[m, P.MP_LCEOPT]
-    wq = np.zeros(80)
-    q1 = active_state(y1, lcerel1, mp, ip, wq)
     z_new[Z_T0] = t1
     for m in range(NM):
-        status = muscle_advance(m, t0, t1, z, z_new, lmtc[m], q1[m], mp, cp, ip)
+        q1 = muscle_q(y1, z[block(m, wcap) + H_LCE] / mp[m, P.MP_LCEOPT], mp, ip, m)
+        status = muscle_advance(m, t0, t1, z, z_new, muscle_lmtc(y1, mp, m), q1, mp, cp, ip)
         if status != ST_OK:
             return status
     return ST_OK
