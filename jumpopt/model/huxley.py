@@ -146,7 +146,7 @@ def rates(x, f1, g1, g2, g3, eps):
     return rate_f(x, f1, eps), rate_g(x, g1, g2, g3, eps)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def rates_fused(x, f1, g1, g2, g3, eps):
     """(f(x), g(x)) [s^-1] as :func:`rates` with one cosine per blend (A.3): on [-eps, eps] the g blend's cosine
     is minus the f blend's, on [1 - eps, 1 + eps] they are the same; equal to :func:`rates` to rounding."""
