@@ -211,7 +211,12 @@ def sweep_at(n_old, n_new, off, j0, j1, ja, jb, kb, dx, s0, s1, a0, a1, h, max_t
     hs = h / n_sub
     ds = s1 - s0
     smin, smax = min(s0, s1), max(s0, s1)
-    # the plateau map n -> pe n + pc over the whole step
+    # the plateau map n -> pe n + pc over the whole step; every sub-step on the plateau has the same B = hs (f1 + g1)
+    ka = f1 + g1
+    big = hs * ka
+    e = math.exp(-big)
+    phi = (1.0 - e) / big if big > 1e-12 else 1.0 - 0.5 * big
+    plateau_ok = eps > 0.0 and f1 != 0.0              # magnus_update's plateau branch (rates_fused's, alpha != 0)
     pe, pc = 1.0, 0.0
     inv_sub = 1.0 / n_sub
     for i in range(n_sub):
@@ -219,11 +224,7 @@ def sweep_at(n_old, n_new, off, j0, j1, ja, jb, kb, dx, s0, s1, a0, a1, h, max_t
         th2 = (i + 0.5 + GAUSS) * inv_sub
         aa = a0 + th1 * (a1 - a0)
         ab = a0 + th2 * (a1 - a0)
-        ka = f1 + g1
-        big = hs * ka
         alpha = 0.5 * hs * f1 * (aa + ab) + MAGNUS * hs * hs * ka * f1 * (ab - aa)
-        e = math.exp(-big)
-        phi = (1.0 - e) / big if big > 1e-12 else 1.0 - 0.5 * big
         pe = e * pe
         pc = e * pc + alpha * phi
     # the tails: contiguous runs j0..jl (x < -eps all step) and jr..j1 (x > 1 + eps all step), decayed by a
@@ -265,8 +266,15 @@ def sweep_at(n_old, n_new, off, j0, j1, ja, jb, kb, dx, s0, s1, a0, a1, h, max_t
             for i in range(n_sub):
                 th1 = (i + 0.5 - GAUSS) * inv_sub
                 th2 = (i + 0.5 + GAUSS) * inv_sub
-                n = magnus_update(n, xi + s0 + th1 * ds, xi + s0 + th2 * ds, a0 + th1 * (a1 - a0),
-                                  a0 + th2 * (a1 - a0), hs, f1, g1, g2, g3, eps)
+                xa, xb = xi + s0 + th1 * ds, xi + s0 + th2 * ds
+                aa, ab = a0 + th1 * (a1 - a0), a0 + th2 * (a1 - a0)
+                if plateau_ok and eps <= xa <= 1.0 - eps and eps <= xb <= 1.0 - eps:
+                    # both Gauss points on the plateau: magnus_update with f = f1, g = g1, its exponential (the
+                    # plateau map's e and phi: the same B) shared
+                    alpha = 0.5 * hs * (aa * f1 + ab * f1) + MAGNUS * hs * hs * (ka * ab * f1 - ka * aa * f1)
+                    n = flush(e * n + alpha * phi)
+                else:
+                    n = magnus_update(n, xa, xb, aa, ab, hs, f1, g1, g2, g3, eps)
         n_new[off + j] = n
         m0 += n
         m1 += xi * n
