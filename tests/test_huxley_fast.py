@@ -116,3 +116,31 @@ def test_random_patterns():
         assert all(math.isfinite(v) for v in (height, takeoff, work))
         assert window <= 4000
     assert sum(1 for r in rows if r[2] == 0) > 50
+
+
+def test_sweep_blend_bins_equal_magnus_updates():
+    """Bins whose path touches a blend take magnus_update per sub-step, bit for bit, also the sub-steps whose
+    two Gauss points lie on the plateau (which share the plateau's exponential, docs/model.md §11.2)."""
+    f1, g1, g2, g3, eps, dx = 943.0, 0.0, 3023.0, 1382.0, 0.05, 0.025
+    kb, nb = -40, 160                                   # xi = -1 ... 2.975 h
+    h, s0, s1, a0, a1, travel = 8e-4, 0.0, -0.5, 0.3, 0.6, 0.3   # shortening by 0.5 h: two sub-steps
+    n_old = np.random.default_rng(1).uniform(0.0, 1.0, nb)
+    n_new = np.zeros(nb)
+    F.sweep(n_old, n_new, 0, nb - 1, 0, nb - 1, kb, dx, s0, s1, a0, a1, h, travel, f1, g1, g2, g3, eps)
+    n_sub, g = 2, math.sqrt(3.0) / 6.0
+    checked = shared = 0
+    for j in range(nb):
+        xi = (kb + j) * dx
+        lo, hi = xi + min(s0, s1), xi + max(s0, s1)
+        if hi < -eps or lo > 1.0 + eps or (lo >= eps and hi <= 1.0 - eps):
+            continue                                    # tail runs and whole-step plateau bins: other updates
+        n = n_old[j]
+        for i in range(n_sub):
+            th1, th2 = (i + 0.5 - g) / n_sub, (i + 0.5 + g) / n_sub
+            xa, xb = xi + s0 + th1 * (s1 - s0), xi + s0 + th2 * (s1 - s0)
+            shared += eps <= min(xa, xb) and max(xa, xb) <= 1.0 - eps
+            n = F.magnus_update(n, xa, xb, a0 + th1 * (a1 - a0), a0 + th2 * (a1 - a0), h / n_sub,
+                                f1, g1, g2, g3, eps)
+        assert n_new[j] == n, j
+        checked += 1
+    assert checked > 30 and shared >= 10

@@ -32,20 +32,38 @@ print(json.dumps(out))
 """
 
 
+def allocation_counts(config):
+    """{"METHOD P1|P2": [Numba allocations of one jump, steps]} for adaptive and Heun, in a fresh process."""
+    env = dict(os.environ, NUMBA_NRT_STATS="1")
+    res = subprocess.run([sys.executable, "-c", ALLOCATIONS, str(ROOT / "configs" / config)], env=env,
+                         capture_output=True, text=True, check=True)
+    return json.loads(res.stdout.strip().splitlines()[-1])
+
+
 def test_hill_step_loop_allocates_nothing():
     """Numba allocations per Hill jump (NRT statistics): a constant set of buffers, however many steps are taken.
 
     Before the step loops and the rhs were allocation-free, a jump on P1 made 1,497 allocations (one per rhs call).
     """
-    env = dict(os.environ, NUMBA_NRT_STATS="1")
-    res = subprocess.run([sys.executable, "-c", ALLOCATIONS, str(ROOT / "configs" / "hill.toml")], env=env,
-                         capture_output=True, text=True, check=True)
-    counts = json.loads(res.stdout.strip().splitlines()[-1])
+    counts = allocation_counts("hill.toml")
     for method in ("adaptive", "heun"):
         (a1, s1), (a2, s2) = counts[f"{method} P1"], counts[f"{method} P2"]
         assert s1 != s2                       # two different numbers of steps ...
         # ... the same few allocations: the buffers of one integration (31 since the W step's two matrices and
         # Heun's range table joined the 28 of before)
+        assert a1 == a2 <= 31
+    assert counts["heun P1"][1] > 100 * counts["heun P1"][0]
+
+
+def test_huxley_fast_step_loop_allocates_nothing():
+    """huxley-fast's advance allocates nothing either (docs/model.md §8, §11.2): the same buffers as a Hill jump.
+
+    Before, its advance allocated six small arrays per accepted step (2,641 allocations on P1, 2,713 on P2).
+    """
+    counts = allocation_counts("huxley-fast.toml")
+    for method in ("adaptive", "heun"):
+        (a1, s1), (a2, s2) = counts[f"{method} P1"], counts[f"{method} P2"]
+        assert s1 != s2
         assert a1 == a2 <= 31
     assert counts["heun P1"][1] > 100 * counts["heun P1"][0]
 
