@@ -457,7 +457,7 @@ def muscle_advance(m, t0, t1, z, z_new, lmtc, q1, mp, cp, ip):
 
 @njit(cache=True, inline="always")
 def muscle_lmtc(y, mp, m):
-    """MTC length of muscle m (m) from the segment angles: model.geometry.mtc_kinematics_into's sum, same operations."""
+    """MTC length of muscle m (m), docs/model.md §3: model.geometry.mtc_kinematics_into's sum, the same operations."""
     lmtc = 0.0
     for j in range(3):
         rel = y[Y_PHI + j + 1] - y[Y_PHI + j]
