@@ -216,7 +216,7 @@ def sweep_at(n_old, n_new, off, j0, j1, ja, jb, kb, dx, s0, s1, a0, a1, h, max_t
     big = hs * ka
     e = math.exp(-big)
     phi = (1.0 - e) / big if big > 1e-12 else 1.0 - 0.5 * big
-    plateau_ok = eps > 0.0 and f1 != 0.0              # magnus_update's plateau branch (rates_fused's, alpha != 0)
+    plateau_ok = eps > 0.0 and f1 != 0.0              # where magnus_update's plateau rates are (f1, g1), f1 != 0
     pe, pc = 1.0, 0.0
     inv_sub = 1.0 / n_sub
     for i in range(n_sub):
