@@ -28,11 +28,11 @@ import math
 import numpy as np
 from numba import njit
 
-from ..model import params as P
+from ..model import activation as act, params as P
 from ..model.hill import force_length
 from ..model.huxley import HuxleyRates, n_iso_vec, rate_f, rate_g, rates_fused
 from ..model.tendon import spring_force, spring_stiffness
-from .body import active_state, compose_jump, muscle_geometry
+from .body import compose_jump
 from .layout import (
     ADVANCE_SIG,
     NM,
@@ -46,6 +46,8 @@ from .layout import (
     W_FSE,
     W_LCEREL,
     W_VCEREL,
+    Y_GAMMA,
+    Y_PHI,
     Y_WORK,
 )
 from .lce_balance import flush, solve_lce_closed
@@ -71,20 +73,20 @@ def block(m, wcap):
     return 1 + m * (NH + wcap)
 
 
-@njit(cache=True, **NO_REFCOUNT)
+@njit(cache=True, inline="always")
 def ce_force_coefficients(kf, sf, lce_opt, lce_init, m0, m1):
     """F_CE = A + B lce for moments M0 = sum n, M1 = sum xi n: A = k_f (M1 - sf lce_init M0/lce_opt), B = k_f sf M0/lce_opt."""
     B = kf * sf * m0 / lce_opt
     return kf * m1 - B * lce_init, B
 
 
-@njit(cache=True, **NO_REFCOUNT)
+@njit(cache=True, inline="always")
 def muscle_lcerel(m, y, z, mp, cp):
     """lcerel of muscle m (its CE length at the step start, in z)."""
     return z[block(m, int(cp[CP_WCAP])) + H_LCE] / mp[m, P.MP_LCEOPT]
 
 
-@njit(cache=True, **NO_REFCOUNT)
+@njit(cache=True, inline="always")
 def muscle_rhs(m, t, y, z, lmtc, vmtc, q, mp, cp, ip, dy, w):
     """Muscle m within a step: moments linear from the step start, lce algebraic; CE work rate, w; returns F_SE (N)."""
     wcap = int(cp[CP_WCAP])
@@ -136,7 +138,7 @@ def support_indices(shift, dx, eps, kb):
     return int(math.floor((-eps - shift) / dx)) - kb, int(math.ceil((1.0 + eps - shift) / dx)) - kb
 
 
-@njit(cache=True, **NO_REFCOUNT)
+@njit(cache=True, inline="always")
 def magnus_update(n, xa, xb, aa, ab, hs, f1, g1, g2, g3, eps):
     """One bin over one sub-step: the two-point Magnus update with Gauss points at xa, xb (h), sources aa, ab (D.3)."""
     fa, ga = rates_fused(xa, f1, g1, g2, g3, eps)
@@ -209,7 +211,12 @@ def sweep_at(n_old, n_new, off, j0, j1, ja, jb, kb, dx, s0, s1, a0, a1, h, max_t
     hs = h / n_sub
     ds = s1 - s0
     smin, smax = min(s0, s1), max(s0, s1)
-    # the plateau map n -> pe n + pc over the whole step
+    # the plateau map n -> pe n + pc over the whole step; every sub-step on the plateau has the same B = hs (f1 + g1)
+    ka = f1 + g1
+    big = hs * ka
+    e = math.exp(-big)
+    phi = (1.0 - e) / big if big > 1e-12 else 1.0 - 0.5 * big
+    plateau_ok = eps > 0.0 and f1 != 0.0              # where magnus_update's plateau rates are (f1, g1), f1 != 0
     pe, pc = 1.0, 0.0
     inv_sub = 1.0 / n_sub
     for i in range(n_sub):
@@ -217,11 +224,7 @@ def sweep_at(n_old, n_new, off, j0, j1, ja, jb, kb, dx, s0, s1, a0, a1, h, max_t
         th2 = (i + 0.5 + GAUSS) * inv_sub
         aa = a0 + th1 * (a1 - a0)
         ab = a0 + th2 * (a1 - a0)
-        ka = f1 + g1
-        big = hs * ka
         alpha = 0.5 * hs * f1 * (aa + ab) + MAGNUS * hs * hs * ka * f1 * (ab - aa)
-        e = math.exp(-big)
-        phi = (1.0 - e) / big if big > 1e-12 else 1.0 - 0.5 * big
         pe = e * pe
         pc = e * pc + alpha * phi
     # the tails: contiguous runs j0..jl (x < -eps all step) and jr..j1 (x > 1 + eps all step), decayed by a
@@ -263,8 +266,15 @@ def sweep_at(n_old, n_new, off, j0, j1, ja, jb, kb, dx, s0, s1, a0, a1, h, max_t
             for i in range(n_sub):
                 th1 = (i + 0.5 - GAUSS) * inv_sub
                 th2 = (i + 0.5 + GAUSS) * inv_sub
-                n = magnus_update(n, xi + s0 + th1 * ds, xi + s0 + th2 * ds, a0 + th1 * (a1 - a0),
-                                  a0 + th2 * (a1 - a0), hs, f1, g1, g2, g3, eps)
+                xa, xb = xi + s0 + th1 * ds, xi + s0 + th2 * ds
+                aa, ab = a0 + th1 * (a1 - a0), a0 + th2 * (a1 - a0)
+                if plateau_ok and eps <= xa <= 1.0 - eps and eps <= xb <= 1.0 - eps:
+                    # both Gauss points on the plateau: magnus_update with f = f1, g = g1, its exponential (the
+                    # plateau map's e and phi: the same B) shared
+                    alpha = 0.5 * hs * (aa * f1 + ab * f1) + MAGNUS * hs * hs * (ka * ab * f1 - ka * aa * f1)
+                    n = flush(e * n + alpha * phi)
+                else:
+                    n = magnus_update(n, xa, xb, aa, ab, hs, f1, g1, g2, g3, eps)
         n_new[off + j] = n
         m0 += n
         m1 += xi * n
@@ -445,19 +455,35 @@ def muscle_advance(m, t0, t1, z, z_new, lmtc, q1, mp, cp, ip):
     return ST_OK
 
 
-@njit(ADVANCE_SIG, cache=True)
+@njit(cache=True, inline="always")
+def muscle_lmtc(y, mp, m):
+    """MTC length of muscle m (m), docs/model.md §3: model.geometry.mtc_kinematics_into's sum, the same operations."""
+    lmtc = 0.0
+    for j in range(3):
+        rel = y[Y_PHI + j + 1] - y[Y_PHI + j]
+        a1, a2 = mp[m, P.MP_A1 + j], mp[m, P.MP_A2 + j]
+        lmtc += mp[m, P.MP_A0 + j] + (a1 + a2 * rel) * rel
+    return lmtc
+
+
+@njit(cache=True, inline="always")
+def muscle_q(y, lcerel, mp, ip, m):
+    """Active state q of muscle m from gamma (body.active_state_into's formulas; Hatze needs lcerel), docs/model.md §5."""
+    gamma = y[Y_GAMMA + m]
+    if ip[P.IP_ACTIVATION] == P.ACT_LEMAIRE:
+        return act.lemaire_q(gamma, mp[m, P.MP_ACT_K], mp[m, P.MP_ACT_N], mp[m, P.MP_QMIN])
+    rho = act.hatze_rho(lcerel, mp[m, P.MP_GETAL], mp[m, P.MP_RLDAK], mp[m, P.MP_INTS])
+    return act.hatze_q(gamma, rho, mp[m, P.MP_Q0_HATZE], mp[m, P.MP_EXPHAT])
+
+
+@njit(ADVANCE_SIG, cache=True, **NO_REFCOUNT)
 def advance(t0, y0, t1, y1, z, z_new, stim, sp, mp, cp, ip):
-    """Exact update of every window bin over the accepted step, lce from force balance, window upkeep."""
+    """Exact update of every window bin over the accepted step, lce from force balance, window upkeep (no allocation)."""
     wcap = int(cp[CP_WCAP])
-    lmtc, _, _ = muscle_geometry(y1, mp)
-    lcerel1 = np.empty(NM)
-    for m in range(NM):
-        lcerel1[m] = z[block(m, wcap) + H_LCE] / mp[m, P.MP_LCEOPT]
-    wq = np.zeros(80)
-    q1 = active_state(y1, lcerel1, mp, ip, wq)
     z_new[Z_T0] = t1
     for m in range(NM):
-        status = muscle_advance(m, t0, t1, z, z_new, lmtc[m], q1[m], mp, cp, ip)
+        q1 = muscle_q(y1, z[block(m, wcap) + H_LCE] / mp[m, P.MP_LCEOPT], mp, ip, m)
+        status = muscle_advance(m, t0, t1, z, z_new, muscle_lmtc(y1, mp, m), q1, mp, cp, ip)
         if status != ST_OK:
             return status
     return ST_OK
