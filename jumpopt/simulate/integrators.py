@@ -331,7 +331,7 @@ def run_start(rhs, model, y, z, stim, opts, iopts, rec, snap, k1, w0, cnt, clk):
             record_row(rec, cnt[C_REC], cnt[C_REC] * rec_dt, y, w0)
             cnt[C_REC] += 1
     if iopts[IO_SNAP_EVERY] > 0 and iopts[IO_MAX_SNAP] > 0:
-        take_snapshot(snap, 0, 0.0, y, iopts)
+        take_snapshot(snap, np.int64(0), 0.0, y, iopts)   # np.int64: one compile, not one for the literal 0
         cnt[C_SNAP] = 1
     clk[K_T_MOTION] = -1.0
     clk[K_Y_LAST] = w0[W_COMY]
@@ -875,28 +875,29 @@ def dopri5_steps(rhs, advance, model, wk, y_io, z_io, t_switch, stim0, opts, iop
         if not stiff:
             dense_coefficients(y, y1, h, k[0], k[2], k[3], k[4], k[5], k[6], cont)
         # events: take-off (F_y falls to 0) and the lcerel guards, the earliest in the step
+        # (the kind as np.int64: a literal argument would compile each locator once per kind, §8.1)
         theta_ev = 2.0
         event = EV_NONE
         gm0 = guard_margin(w0, opts[O_LCEREL_MIN], opts[O_LCEREL_MAX])
         gm1 = guard_margin(w1, opts[O_LCEREL_MIN], opts[O_LCEREL_MAX])
         if stiff:
             if takeoff and w1[W_FY] <= 0.0:
-                theta_ev = locate_event_w(EV_TAKEOFF, rhs, model, t, h, w0[W_FY], w1[W_FY], y, z, stim, k, jd, jc,
+                theta_ev = locate_event_w(np.int64(EV_TAKEOFF), rhs, model, t, h, w0[W_FY], w1[W_FY], y, z, stim, k, jd, jc,
                                           n_block, ys, ytmp, wt, opts)
                 event = EV_TAKEOFF
             if gm1 < 0.0:
-                th = locate_event_w(EV_GUARD, rhs, model, t, h, gm0, gm1, y, z, stim, k, jd, jc, n_block, ys, ytmp, wt,
+                th = locate_event_w(np.int64(EV_GUARD), rhs, model, t, h, gm0, gm1, y, z, stim, k, jd, jc, n_block, ys, ytmp, wt,
                                     opts)
                 if th < theta_ev:
                     theta_ev = th
                     event = EV_GUARD
         else:
             if takeoff and w1[W_FY] <= 0.0:
-                theta_ev = locate_event(EV_TAKEOFF, rhs, model, t, h, w0[W_FY], w1[W_FY], cont, z, stim, ytmp, k[1],
+                theta_ev = locate_event(np.int64(EV_TAKEOFF), rhs, model, t, h, w0[W_FY], w1[W_FY], cont, z, stim, ytmp, k[1],
                                         wt, opts)
                 event = EV_TAKEOFF
             if gm1 < 0.0:
-                th = locate_event(EV_GUARD, rhs, model, t, h, gm0, gm1, cont, z, stim, ytmp, k[1], wt, opts)
+                th = locate_event(np.int64(EV_GUARD), rhs, model, t, h, gm0, gm1, cont, z, stim, ytmp, k[1], wt, opts)
                 if th < theta_ev:
                     theta_ev = th
                     event = EV_GUARD
