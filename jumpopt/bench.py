@@ -164,13 +164,23 @@ def compile_seconds(models) -> dict:
     """Cold compile (fresh process, empty Numba cache) of the models' kernels, and warm import + first jump."""
     spec = json.dumps({m: {**MODELS, **COMPILE_ONLY}[m] for m in models})
     code = COMPILE.format(root=ROOT)
+    def run(env, spec) -> dict:
+        p = subprocess.run([sys.executable, "-c", code, spec], env=env, capture_output=True, text=True, check=True)
+        return json.loads(p.stdout.strip().splitlines()[-1])
+
     with tempfile.TemporaryDirectory() as cache:
-        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
-        cold = json.loads(subprocess.run([sys.executable, "-c", code, spec], env=env, capture_output=True, text=True,
-                                         check=True).stdout.strip().splitlines()[-1])
-        warm = json.loads(subprocess.run([sys.executable, "-c", code, json.dumps({"hill-adaptive": MODELS["hill-adaptive"]})],
-                                         env=env, capture_output=True, text=True, check=True).stdout.strip().splitlines()[-1])
-    return {"cold_s": cold, "warm_import_and_first_jump_s": warm["total_s"]}
+        env = dict(os.environ, NUMBA_CACHE_DIR=os.path.join(cache, "numba"))
+        cold = run(env, spec)
+        # warm: both caches a normal install has, Numba's and Python's bytecode (in a temporary folder, and written
+        # even where PYTHONDONTWRITEBYTECODE is set, as here, which recompiles every module of jumpopt per process);
+        # one untimed run fills the bytecode cache, the median of three is reported
+        env = {k: v for k, v in env.items() if k != "PYTHONDONTWRITEBYTECODE"}
+        env["PYTHONPYCACHEPREFIX"] = os.path.join(cache, "pyc")
+        hill = json.dumps({"hill-adaptive": MODELS["hill-adaptive"]})
+        run(env, hill)
+        warm = [run(env, hill)["total_s"] for _ in range(3)]
+    return {"cold_s": cold, "warm_import_and_first_jump_s": float(np.median(warm)),
+            "warm_best_s": float(min(warm))}
 
 
 def machine() -> dict:
