@@ -621,15 +621,23 @@ def dopri5_stages(rhs, model, t, h, t1, y, z, stim, k, ys, y1, wt, w1):
 
 
 @njit(cache=True, **NO_REFCOUNT)
-def dopri5_error(h, y, y1, k, rtol, atol):
-    """RMS norm of the embedded 4th-order error estimate, scale atol + rtol max(|y0|, |y1|)."""
+def dopri5_error(h, y, y1, ys, k, rtol, atol):
+    """(RMS error norm of the embedded 4th-order estimate, scale atol + rtol max(|y0|, |y1|), h|lambda|) (§8).
+
+    One pass over the states: the error norm and DOPRI5's stiffness estimate h |k7 - k6| / |y1 - y6| from its last two
+    stages (Hairer's dopri5; ys holds the 6th stage state), each summed in the order of a pass of its own.
+    """
     err = 0.0
+    num = 0.0
+    den = 0.0
     ny = y.size
     for i in range(ny):
         e = h * (E1 * k[0, i] + E3 * k[2, i] + E4 * k[3, i] + E5 * k[4, i] + E6 * k[5, i] + E7 * k[6, i])
         sc = atol + rtol * max(abs(y[i]), abs(y1[i]))
         err += (e / sc) ** 2
-    return math.sqrt(err / ny)
+        num += (k[6, i] - k[5, i]) ** 2
+        den += (y1[i] - ys[i]) ** 2
+    return math.sqrt(err / ny), (h * math.sqrt(num / den) if den > 0.0 else 0.0)
 
 
 
@@ -652,17 +660,6 @@ STIFF_ON = 2.0           # ... and taken when h max|J_ii| of the CE block then r
 JAC_DELTA = 1e-11        # relative finite-difference increment of the CE rows of the Jacobian
 JAC_EVERY = 3            # accepted W steps per Jacobian: a W-method keeps its order with any W (docs/model.md §8)
 JAC_SECANT = 1e-7        # relative half-width of the secants around the state (stiff_jacobian)
-
-
-@njit(cache=True, **NO_REFCOUNT)
-def stiffness_estimate(h, y1, ys, k6, k7):
-    """DOPRI5's h|lambda| estimate h |k7 - k6| / |y1 - y6| from its last two stages (Hairer's dopri5; §8)."""
-    num = 0.0
-    den = 0.0
-    for i in range(y1.size):
-        num += (k7[i] - k6[i]) ** 2
-        den += (y1[i] - ys[i]) ** 2
-    return h * math.sqrt(num / den) if den > 0.0 else 0.0
 
 
 @njit(cache=True, **NO_REFCOUNT)
@@ -822,6 +819,7 @@ def dopri5_steps(rhs, advance, model, wk, y_io, z_io, t_switch, stim0, opts, iop
     run_start(rhs, model, y, z, stim, opts, iopts, rec, snap, k[0], w0, cnt, clk)
     h = opts[O_H0]
     err = 0.0
+    h_lambda = 0.0                    # DOPRI5's stiffness estimate h|lambda| of the last trial step
     beta = opts[O_PI_BETA]
     expo = 0.2 - 0.75 * beta          # PI control (Hairer, Norsett & Wanner II §IV.2; beta = 0: I control)
     err_old = 1e-4
@@ -854,8 +852,8 @@ def dopri5_steps(rhs, advance, model, wk, y_io, z_io, t_switch, stim0, opts, iop
         else:
             dopri5_stages(rhs, model, t, h, t1, y, z, stim, k, ys, y1, wt, w1)
             cnt[C_RHS] += 6
-            err = dopri5_error(h, y, y1, k, rtol, atol)
-        if not (math.isfinite(err) and all_finite(w1)):
+            err, h_lambda = dopri5_error(h, y, y1, ys, k, rtol, atol)
+        if not (math.isfinite(err) and all_finite_sum(w1)):
             cnt[C_REJ] += 1
             h *= 0.25
             continue
@@ -865,20 +863,22 @@ def dopri5_steps(rhs, advance, model, wk, y_io, z_io, t_switch, stim0, opts, iop
             continue
         cnt[C_ACC] += 1
         if n_block > 0 and not stiff:
-            if stiffness_estimate(h, y1, ys, k[5], k[6]) > STIFF_HLAMBDA:
+            if h_lambda > STIFF_HLAMBDA:
                 n_stiff += 1
                 n_nonstiff = 0
             else:
                 n_nonstiff += 1
                 if n_nonstiff >= STIFF_RESET:
                     n_stiff = 0
-        if not stiff:
-            dense_coefficients(y, y1, h, k[0], k[2], k[3], k[4], k[5], k[6], cont)
         # events: take-off (F_y falls to 0) and the lcerel guards, the earliest in the step
         theta_ev = 2.0
         event = EV_NONE
         gm0 = guard_margin(w0, opts[O_LCEREL_MIN], opts[O_LCEREL_MAX])
         gm1 = guard_margin(w1, opts[O_LCEREL_MIN], opts[O_LCEREL_MAX])
+        # the dense output only for a step with an event or a trajectory row in it (§8: the same rows, fewer steps)
+        if not stiff and ((takeoff and w1[W_FY] <= 0.0) or gm1 < 0.0 or
+                          (rec_dt > 0.0 and cnt[C_REC] < max_rec and cnt[C_REC] * rec_dt - t_off <= t1)):
+            dense_coefficients(y, y1, h, k[0], k[2], k[3], k[4], k[5], k[6], cont)
         if stiff:
             if takeoff and w1[W_FY] <= 0.0:
                 theta_ev = locate_event_w(EV_TAKEOFF, rhs, model, t, h, w0[W_FY], w1[W_FY], y, z, stim, k, jd, jc,
@@ -927,7 +927,7 @@ def dopri5_steps(rhs, advance, model, wk, y_io, z_io, t_switch, stim0, opts, iop
             cnt[C_EVENT] = event
             break
         t = t1
-        copy_into(y, y1)
+        y, y1 = y1, y          # swap the state buffers (every trial step writes all of y1)
         copy_into(w0, w1)
         run_snapshot(snap, t, y, iopts, cnt[C_ACC], cnt)
         if at_limit:
