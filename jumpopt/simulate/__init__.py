@@ -8,6 +8,7 @@ is the one-call form.
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 
@@ -17,7 +18,7 @@ from ..errors import ConfigError
 from ..model.params import MP_STIM0, MP_SWITCH, SP_G, build_model_arrays
 from . import integrators as I, layout as L
 from .registry import get_ce_model
-from .result import SimResult, Status, trajectory_frame
+from .result import SimResult, Status, new_result, trajectory_frame
 
 __all__ = ["Simulator", "simulate", "SimResult", "Status"]
 
@@ -65,6 +66,12 @@ class Simulator:
             self.record_dt = max(1, round(ic.record_dt / ic.dt)) * ic.dt   # rows land on steps
         self.opts = self._options(0.0, False)
         self.model = (self.arrays.sp, self.mp, self.setup.cp, self.arrays.ip)
+        # per-run constants and the outputs a run without recording never writes (trajectory, snapshots), built once
+        self.t_after = float(ic.t_after_last_switch)
+        self.rec0 = np.zeros((1, I.REC_COLS))
+        self.snap0 = np.zeros((1, 1 + self.setup.snap_idx.size))
+        self.g = self.arrays.sp[SP_G]
+        self.standing_height = self.arrays.standing_height
 
     def _options(self, t_max: float, record: bool, t_off: float = 0.0) -> np.ndarray:
         """The float option vector of the integrators."""
@@ -88,12 +95,14 @@ class Simulator:
     def run(self, switch_times=None, record: bool = True) -> SimResult:
         """Simulate one push-off for six switch times (s; None = the config's pattern)."""
         T = np.array(self.config.stimulation.switch_times if switch_times is None else switch_times, float)
-        if T.shape != (6,) or not np.all(np.isfinite(T)):
+        # the per-run Python works on floats, not numpy scalars (docs/model.md §8: the Python around a kernel call)
+        Tl = T.tolist() if T.shape == (6,) else None
+        if Tl is None or not all(map(math.isfinite, Tl)):
             raise ConfigError(f"switch_times: expected 6 finite numbers (s), got {T.tolist()}")
-        t_max = max(float(T.max()), 0.0) + self.config.integrator.t_after_last_switch
+        t_max = max(max(Tl), 0.0) + self.t_after
         record = record and self.record_dt > 0
         n_rec = int(t_max / self.record_dt) + 3 if record else 0
-        rec = np.zeros((max(n_rec, 1), I.REC_COLS))
+        rec = np.zeros((n_rec, I.REC_COLS)) if record else self.rec0
         self.iopts[I.IO_MAX_REC] = n_rec
         self.mp[:, MP_SWITCH] = T
         y_out = self.y0.copy()                # the initial state in, the state at the stop out
@@ -104,14 +113,14 @@ class Simulator:
             steps = t_max / (self.config.integrator.dt if self.method.fixed_step else 1e-4)
             n_snap = int(steps / self.setup.snap_every) + 2
         self.iopts[I.IO_MAX_SNAP] = n_snap
-        snap = np.zeros((max(n_snap, 1), 1 + self.setup.snap_idx.size))
-        t_off, T_kernel = (rest_clock(T) if self.hold_rest else (0.0, T))
+        snap = np.zeros((n_snap, 1 + self.setup.snap_idx.size)) if n_snap else self.snap0
+        t_off, T_kernel = rest_clock(Tl) if self.hold_rest else (0.0, T)
         opts = self.opts.copy()
         opts[I.O_T_MAX] = t_max - t_off
         opts[I.O_RECORD_DT] = self.record_dt if record else 0.0
         opts[I.O_T_OFF] = t_off
-        args = (self.rhs, self.advance, self.model, y_out, z_out, np.ascontiguousarray(T_kernel, float),
-                self.init.stim0, opts, self.iopts, rec, snap, info)
+        args = (self.rhs, self.advance, self.model, y_out, z_out, T_kernel, self.init.stim0, opts, self.iopts, rec, snap,
+                info)
         if self.entry is None:
             # the dispatcher checks the argument types once (a TypeError for anything but INTEGRATOR_SIG); every later
             # run builds the same types, so it calls the compiled entry point and skips the per-call type
@@ -120,53 +129,58 @@ class Simulator:
             self.entry = self.kernel.overloads[I.INTEGRATOR_SIG.args].entry_point
         else:
             self.entry(*args)
-        result = self._result(T, info, y_out, z_out, rec if record else None)
+        result = self._result(Tl, info, y_out, z_out, rec if record else None)
         if n_snap and self.ce.snapshots is not None:
             result = dataclasses.replace(result, snapshots=self.ce.snapshots(snap[:int(info[I.I_N_SNAP])], self.setup))
         return result
 
     def _result(self, T, info, y, z, rec) -> SimResult:
-        """Assemble the SimResult from the kernel's outputs (docs/model.md §9)."""
-        status = Status(int(info[I.I_STATUS]))
-        t_stop = float(info[I.I_T_STOP])
-        g = self.arrays.sp[SP_G]
+        """Assemble the SimResult from the kernel's outputs (docs/model.md §9); T: the six switch times (floats)."""
+        v = info.tolist()
+        status = STATUS[int(v[I.I_STATUS])]
+        t_stop = v[I.I_T_STOP]
         if status == Status.OK:
-            vy = float(info[I.I_COMVY])
-            height = float(info[I.I_COMY]) + max(vy, 0.0) ** 2 / (2.0 * g)
+            height = v[I.I_COMY] + max(v[I.I_COMVY], 0.0) ** 2 / (2.0 * self.g)
         elif status == Status.NON_FINITE:
-            height = float(info[I.I_Y_LAST])
+            height = v[I.I_Y_LAST]
         else:
-            height = float(info[I.I_COMY])
-        if not np.isfinite(height):
-            height = float(info[I.I_Y_LAST]) if np.isfinite(info[I.I_Y_LAST]) else 0.0
-        t_motion = float(info[I.I_T_MOTION])
+            height = v[I.I_COMY]
+        if not math.isfinite(height):
+            height = v[I.I_Y_LAST] if math.isfinite(v[I.I_Y_LAST]) else 0.0
+        t_motion = v[I.I_T_MOTION]
         # y and z are this run's own output arrays: the state holds them and views of them, no copies
         state = {"phi": y[L.Y_PHI:L.Y_PHI + 4], "phid": y[L.Y_PHID:L.Y_PHID + 4],
                  "gamma": y[L.Y_GAMMA:L.Y_GAMMA + 6], "y": y, "z": z}
         extras = self.ce.summarize(y, z, self.setup) if self.ce.summarize else {}
         traj = None
         if rec is not None:
-            traj = trajectory_frame(rec[:int(info[I.I_N_REC])], self.setup.extra_columns)
-        return SimResult(
-            height=height,
-            height_above_standing=height - self.arrays.standing_height,
-            takeoff_time=t_stop,
-            pushoff_from_switch=max(t_stop - max(0.0, float(T.min())), 0.0),
-            pushoff_from_motion=t_stop - t_motion if t_motion >= 0 else 0.0,
-            ce_work=tuple(float(v) for v in y[L.Y_WORK:L.Y_WORK + 6]),
-            status=status, t_stop=t_stop, state=state,
-            n_steps=int(info[I.I_N_STEPS]), n_rejected=int(info[I.I_N_REJECTED]), n_rhs=int(info[I.I_N_RHS]),
-            switch_times=tuple(float(t) for t in T), extras=extras, trajectory=traj)
+            traj = trajectory_frame(rec[:int(v[I.I_N_REC])], self.setup.extra_columns)
+        # positional, in SimResult's field order (result.new_result)
+        return new_result(height, height - self.standing_height, t_stop, max(t_stop - max(0.0, min(T)), 0.0),
+                          t_stop - t_motion if t_motion >= 0 else 0.0, tuple(y[L.Y_WORK:L.Y_WORK + 6].tolist()),
+                          status, t_stop, state, int(v[I.I_N_STEPS]), int(v[I.I_N_REJECTED]), int(v[I.I_N_RHS]),
+                          tuple(T), extras, traj, None)
+
+
+STATUS = {int(s): s for s in Status}   # status code -> Status (a dict look-up instead of the enum's call)
 
 
 REST_CLOCK_QUANTUM = 2.0 ** -40   # s (9.1e-13 s): grid of the switch times relative to the first (docs/model.md §8)
 
 
-def rest_clock(T: np.ndarray) -> tuple[float, np.ndarray]:
+def rest_clock(T) -> tuple[float, np.ndarray]:
     """(t_off, T - t_off on the REST_CLOCK_QUANTUM grid): the clock of a start at rest held until its first switch."""
-    # the grid makes a common shift of all switch times give bit-identical relative times (docs/model.md §8)
-    t_off = max(float(T.min()), 0.0)
-    return t_off, np.round((T - t_off) / REST_CLOCK_QUANTUM) * REST_CLOCK_QUANTUM
+    # the grid makes a common shift of all switch times give bit-identical relative times (docs/model.md §8); on
+    # Python floats, the same numbers as np.round((T - t_off) / q) * q (round half to even, signed zeros, |x| >= 2^52
+    # already integral), without numpy's per-call overhead
+    T = [float(t) for t in T]
+    t_off = max(min(T), 0.0)
+    rel = []
+    for t in T:
+        x = (t - t_off) / REST_CLOCK_QUANTUM
+        n = math.copysign(float(round(x)), x) if abs(x) < 4503599627370496.0 else x
+        rel.append(n * REST_CLOCK_QUANTUM)
+    return t_off, np.array(rel)
 
 
 def resolve_overrides(overrides: dict) -> dict:

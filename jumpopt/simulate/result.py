@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 import enum
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -75,6 +75,17 @@ class SimResult:
         for k, v in self.extras.items():
             out[k] = list(v) if isinstance(v, (tuple, list, np.ndarray)) else v
         return out
+
+
+RESULT_FIELDS = tuple(f.name for f in fields(SimResult))
+
+
+def new_result(*values) -> SimResult:
+    """A SimResult from its field values in order, without the frozen dataclass's per-field __setattr__ (§8)."""
+    assert len(values) == len(RESULT_FIELDS)
+    r = object.__new__(SimResult)
+    r.__dict__.update(zip(RESULT_FIELDS, values))
+    return r
 
 
 def relative_switch_times(switch_times, takeoff_time: float) -> dict:
