@@ -119,16 +119,16 @@ class Simulator:
         opts[I.O_T_MAX] = t_max - t_off
         opts[I.O_RECORD_DT] = self.record_dt if record else 0.0
         opts[I.O_T_OFF] = t_off
-        args = (self.rhs, self.advance, self.model, y_out, z_out, T_kernel, self.init.stim0, opts, self.iopts, rec, snap,
-                info)
         if self.entry is None:
             # the dispatcher checks the argument types once (a TypeError for anything but INTEGRATOR_SIG); every later
-            # run builds the same types, so it calls the compiled entry point and skips the per-call type
-            # resolution (about 50 us per run, docs/model.md §8)
-            self.kernel(*args)
-            self.entry = self.kernel.overloads[I.INTEGRATOR_SIG.args].entry_point
+            # run builds the same types, so it calls the compiled entry point of the kernel's address form, skipping
+            # the per-call type resolution (about 50 us per run) and the unboxing of rhs and advance (9 us, §8)
+            self.kernel(self.rhs, self.advance, self.model, y_out, z_out, T_kernel, self.init.stim0, opts, self.iopts,
+                        rec, snap, info)
+            self.entry = I.address_entry(self.kernel)
         else:
-            self.entry(*args)
+            self.entry(self.rhs.address, self.advance.address, self.model, y_out, z_out, T_kernel, self.init.stim0,
+                       opts, self.iopts, rec, snap, info)
         result = self._result(Tl, info, y_out, z_out, rec if record else None)
         if n_snap and self.ce.snapshots is not None:
             result = dataclasses.replace(result, snapshots=self.ce.snapshots(snap[:int(info[I.I_N_SNAP])], self.setup))

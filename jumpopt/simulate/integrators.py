@@ -46,7 +46,9 @@ from typing import NamedTuple
 
 import numpy as np
 from numba import literally, njit, types
+from numba.core import cgutils
 from numba.core.types import CompileResultWAP
+from numba.extending import intrinsic
 
 from .body import MAX_DY_RANGES, N_WS, WS_DY, WS_N_DY
 from .layout import (
@@ -981,6 +983,64 @@ def first_class(fn, sig):
     and type hashing in Python); the resolved value skips that (docs/model.md §8).
     """
     return CompileResultWAP(fn.get_compile_result(sig))
+
+
+def function_at(fnty):
+    """An intrinsic: the first-class function value of type fnty whose C wrapper is at address addr (an int64, §8).
+
+    The value a first-class function argument unboxes to (C wrapper address; no Python object, no Numba-convention
+    address, so calls go through the C wrapper as they do for a CompileResultWAP argument), built without the
+    unboxing's Python calls (two imports, two signature unpicklings and two address look-ups per argument).
+    """
+    @intrinsic
+    def at(typingctx, addr):
+        def codegen(context, builder, sig, args):
+            vp = context.get_value_type(types.voidptr)
+            f = cgutils.create_struct_proxy(fnty)(context, builder)
+            f.c_addr = builder.inttoptr(args[0], vp)
+            f.py_addr = cgutils.get_null_value(vp)
+            f.jit_addr = cgutils.get_null_value(vp)
+            return f._getvalue()
+        return fnty(types.int64), codegen
+    return at
+
+
+rhs_at = function_at(RHS_TYPE)
+advance_at = function_at(ADVANCE_TYPE)
+# a kernel with rhs and advance given as the addresses of their C wrappers (first_class(...).address): what the
+# Simulator calls after its first run, which went through the type-checking dispatcher of the kernel itself (§8)
+ADDRESS_SIG = types.int64(types.int64, types.int64, *INTEGRATOR_SIG.args[2:])
+
+
+@njit(cache=True)
+def heun_at(rhs, advance, model, y_io, z_io, t_switch, stim0, opts, iopts, rec, snap, info):
+    """heun with rhs and advance at the addresses of their C wrappers (ADDRESS_SIG)."""
+    return heun(rhs_at(rhs), advance_at(advance), model, y_io, z_io, t_switch, stim0, opts, iopts, rec, snap, info)
+
+
+@njit(cache=True)
+def heun_ranged_at(rhs, advance, model, y_io, z_io, t_switch, stim0, opts, iopts, rec, snap, info):
+    """heun_ranged with rhs and advance at the addresses of their C wrappers (ADDRESS_SIG)."""
+    return heun_ranged(rhs_at(rhs), advance_at(advance), model, y_io, z_io, t_switch, stim0, opts, iopts, rec, snap,
+                       info)
+
+
+@njit(cache=True)
+def dopri5_at(rhs, advance, model, y_io, z_io, t_switch, stim0, opts, iopts, rec, snap, info):
+    """dopri5 with rhs and advance at the addresses of their C wrappers (ADDRESS_SIG)."""
+    return dopri5(rhs_at(rhs), advance_at(advance), model, y_io, z_io, t_switch, stim0, opts, iopts, rec, snap, info)
+
+
+ADDRESS_KERNELS = {"heun": heun_at, "heun_ranged": heun_ranged_at, "dopri5": dopri5_at}
+
+
+def address_entry(kernel):
+    """The compiled entry point (ADDRESS_SIG) of the address form of kernel (heun, heun_ranged or dopri5; §8)."""
+    at = ADDRESS_KERNELS[kernel.py_func.__name__]
+    if not at.overloads:
+        at.compile(ADDRESS_SIG.args)
+        at.disable_compile()
+    return at.overloads[ADDRESS_SIG.args].entry_point
 
 
 class Method(NamedTuple):
