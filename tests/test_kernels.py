@@ -94,3 +94,37 @@ def test_entry_point_runs_equal_dispatcher_runs():
     np.testing.assert_array_equal(first.state["y"], kept)
     assert other.height != first.height
     np.testing.assert_array_equal(first.state["phi"], kept[:4])
+
+
+def test_rest_clock_on_floats_equals_numpy_round():
+    """rest_clock on Python floats gives numpy's np.round((T - t_off) / q) * q bit for bit: ties to even, signed
+    zeros, values past 2^52 quanta and an overflow to inf (docs/model.md §8)."""
+    from jumpopt.simulate import REST_CLOCK_QUANTUM as q, rest_clock
+    cases = [[0.0556, 0.05, 0.0, 0.0285, 0.0, 0.0184], [(k + 0.5) * q for k in range(6)],
+             [-(k + 0.5) * q + 0.0 for k in range(6)], [-0.3, -0.0, 0.0, 2.5 * q, -2.5 * q, 0.1],
+             [0.2, 1e300, 4503599627370497.0 * q, 2.0 ** 52 * q + 0.5, 0.3, 0.2]]
+    cases += np.random.default_rng(5).uniform(-0.1, 0.5, (200, 6)).tolist()
+    for T in cases:
+        t_off, rel = rest_clock(T)
+        ref_off = max(min(T), 0.0)
+        with np.errstate(over="ignore"):
+            ref = np.round((np.array(T) - ref_off) / q) * q
+        assert t_off == ref_off and rel.tobytes() == ref.tobytes(), T
+    # ties go to even: 2.5 and 3.5 quanta after the first switch become 2 and 4
+    t_off, rel = rest_clock([0.25, 0.25 + 3 * q, 0.5, 0.25 + 2.5 * q, 0.25 + 3.5 * q, 1.25])
+    assert t_off == 0.25 and rel.tolist() == [0.0, 3 * q, 0.25, 2 * q, 4 * q, 1.0]
+
+
+def test_recording_leaves_the_jump_bit_identical():
+    """DOPRI5 forms its dense rows only for steps with an event or a trajectory row (docs/model.md §8): recording
+    (rows in many steps) changes no height, count or state bit, on P1 and on a pattern that ends at a guard."""
+    sim = Simulator(load_config(ROOT / "configs" / "hill.toml"))
+    statuses = []
+    for T in ((0.0556, 0.05, 0.0, 0.0285, 0.0, 0.0184), (0.43, 0.02, 0.31, 0.12, 0.47, 0.05)):
+        a, b = sim.run(T, record=False), sim.run(T, record=True)
+        statuses.append(str(a.status))
+        assert (a.height, a.t_stop, a.n_steps, a.n_rhs, a.n_rejected) == (b.height, b.t_stop, b.n_steps, b.n_rhs,
+                                                                          b.n_rejected)
+        assert a.state["y"].tobytes() == b.state["y"].tobytes()
+        assert b.trajectory["t"].iloc[-1] == b.t_stop and len(b.trajectory) > 100
+    assert statuses[0] == "ok"

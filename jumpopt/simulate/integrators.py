@@ -875,8 +875,7 @@ def dopri5_steps(rhs, advance, model, wk, y_io, z_io, t_switch, stim0, opts, iop
         # events: take-off (F_y falls to 0) and the lcerel guards, the earliest in the step
         theta_ev = 2.0
         event = EV_NONE
-        gm0 = guard_margin(w0, opts[O_LCEREL_MIN], opts[O_LCEREL_MAX])
-        gm1 = guard_margin(w1, opts[O_LCEREL_MIN], opts[O_LCEREL_MAX])
+        gm1 = guard_margin(w1, opts[O_LCEREL_MIN], opts[O_LCEREL_MAX])     # the step start's margin only for a crossing
         # the dense output only for a step with an event or a trajectory row in it (§8: the same rows, fewer steps)
         if not stiff and ((takeoff and w1[W_FY] <= 0.0) or gm1 < 0.0 or
                           (rec_dt > 0.0 and cnt[C_REC] < max_rec and cnt[C_REC] * rec_dt - t_off <= t1)):
@@ -887,6 +886,7 @@ def dopri5_steps(rhs, advance, model, wk, y_io, z_io, t_switch, stim0, opts, iop
                                           n_block, ys, ytmp, wt, opts)
                 event = EV_TAKEOFF
             if gm1 < 0.0:
+                gm0 = guard_margin(w0, opts[O_LCEREL_MIN], opts[O_LCEREL_MAX])
                 th = locate_event_w(EV_GUARD, rhs, model, t, h, gm0, gm1, y, z, stim, k, jd, jc, n_block, ys, ytmp, wt,
                                     opts)
                 if th < theta_ev:
@@ -898,6 +898,7 @@ def dopri5_steps(rhs, advance, model, wk, y_io, z_io, t_switch, stim0, opts, iop
                                         wt, opts)
                 event = EV_TAKEOFF
             if gm1 < 0.0:
+                gm0 = guard_margin(w0, opts[O_LCEREL_MIN], opts[O_LCEREL_MAX])
                 th = locate_event(EV_GUARD, rhs, model, t, h, gm0, gm1, cont, z, stim, ytmp, k[1], wt, opts)
                 if th < theta_ev:
                     theta_ev = th
