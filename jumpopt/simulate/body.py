@@ -15,6 +15,7 @@ from ..model import activation as act, params as P
 from ..model.geometry import mtc_kinematics
 from ..model.skeleton import heel_moment
 from ..model.tendon import spring_force, spring_stiffness
+from ..model.trig import sincos
 from .layout import (
     NM,
     NO_REFCOUNT,
@@ -105,8 +106,7 @@ def skeleton_rates(y, sp, ip, dy, w, ws):
     """
     g, mtot = sp[P.SP_G], sp[P.SP_MTOT]
     for k in range(4):
-        ws[SK_C + k] = math.cos(y[Y_PHI + k])
-        ws[SK_S + k] = math.sin(y[Y_PHI + k])
+        ws[SK_S + k], ws[SK_C + k] = sincos(y[Y_PHI + k])      # within 1 ulp of libm's, ~half the cost (§2)
         ws[SK_MOM + k] = 0.0
     if ip[P.IP_HEEL] == 1:
         ws[SK_MOM] = heel_moment(y[Y_PHI], y[Y_PHID], sp[P.SP_HEEL_ANGLE], sp[P.SP_HEEL_K], sp[P.SP_HEEL_C])
