@@ -127,7 +127,7 @@ def test_run_logs_and_best(world):
 
 def _cli(cfg_file, root, *extra):
     return [sys.executable, "-m", "jumpopt.cli", "optimize", str(cfg_file), "--executor", "serial",
-            "--runs-dir", str(root), "--name", "killed", "--no-progress", *extra]
+            "--runs-dir", str(root), "--name", "killed", "--no-progress", "--set", "run.checkpoint_seconds=0", *extra]
 
 
 def test_sigkill_then_resume_is_exact(world):

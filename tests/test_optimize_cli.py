@@ -149,7 +149,7 @@ def test_ctrl_c_prints_the_resume_command_that_finishes_the_run(world, tmp_path)
     cfg = tiny_toml(tmp_path / "long.toml", max_generations=12)
     runs = tmp_path / "runs"
     argv = CLI + [str(cfg), "--runs-dir", str(runs), "--name", "interrupted", "--executor", "process",
-                  "--workers", "2", "--no-progress"]
+                  "--workers", "2", "--no-progress", "--set", "run.checkpoint_seconds=0"]   # a commit per generation
     proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     rd = RunDir(runs / "interrupted")
     deadline = time.monotonic() + 120
