@@ -133,7 +133,7 @@ def ga_throughput(n: int, repeats: int, workers=(1, 2)) -> dict:
         for w, pool in pools.items():
             pool.map(items[: 4 * w])
         walls: dict = {w: [] for w in workers}
-        for _ in range(max(1, repeats // 3)):
+        for _ in range(max(5, repeats // 2)):      # 5 alternating passes at least: the speed-up is a median of 5
             for w, pool in pools.items():
                 t0 = time.perf_counter()
                 pool.map(items)
