@@ -16,7 +16,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
-from .model import biophysical as B
+from .model import (
+    biophysical as B,
+    numba_cache,  # noqa: F401  (before any cached @njit; docs/model.md §8)
+)
 
 X_SUPPORT = 1.5            # h, |x| beyond which beta is treated as 0 (9 w at the tutorial's w)
 MAX_SPAN = 400.0           # h, the march stops this far past the support at the latest

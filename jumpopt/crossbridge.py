@@ -42,6 +42,8 @@ import numpy as np
 
 from jumpopt.model.huxley import HuxleyRates, bin_rate as _bin_rate, rate_f, rate_g
 
+from .model import numba_cache  # noqa: F401  (before any cached @njit; docs/model.md §8)
+
 __all__ = [
     "steady_fv",
     "steady_distribution",

@@ -7,7 +7,10 @@ an integrator into one compiled kernel (jumpopt.fibre.kernels). The jump CEs ent
 """
 from numba import njit, types
 
-from ..model import biophysical as B
+from ..model import (
+    biophysical as B,
+    numba_cache,  # noqa: F401  (before any cached @njit; docs/model.md §8)
+)
 
 f8 = types.float64
 V = types.Array(f8, 1, "C")

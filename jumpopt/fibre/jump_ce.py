@@ -16,7 +16,10 @@ import numpy as np
 from numba import njit
 
 from .. import memory
-from ..model import params as P
+from ..model import (
+    numba_cache,  # noqa: F401  (before any cached @njit; docs/model.md §8)
+    params as P,
+)
 from ..model.hill import force_length
 from ..model.tendon import spring_force
 from ..simulate import ce_hill, ce_huxley, ce_huxley_dm, ce_huxley_fast

@@ -14,7 +14,10 @@ import math
 import numpy as np
 from numba import njit
 
-from ..model import biophysical as B
+from ..model import (
+    biophysical as B,
+    numba_cache,  # noqa: F401  (before any cached @njit; docs/model.md §8)
+)
 from .ce import CP_CONSERVING
 
 I_STATUS, I_STEPS, I_REJECTED, I_RHS, I_ROWS, I_MAX_NON_NTOT, I_MIN_NON_Q0, I_WMAX = range(8)

@@ -8,6 +8,8 @@ import math
 
 from numba import njit
 
+from . import numba_cache  # noqa: F401  (before any cached @njit; docs/model.md §8)
+
 
 @njit(cache=True)
 def lemaire_dgamma(stim, gamma, tau_act, tau_deact):

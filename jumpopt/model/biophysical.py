@@ -18,6 +18,7 @@ import numpy as np
 from numba import njit
 
 from ..errors import ConfigError
+from . import numba_cache  # noqa: F401  (before any cached @njit; docs/model.md §8)
 
 # parameter vector (the tutorial's names; docs/model.md §13.1). Order is the layout of the array `bp`.
 PARAM_NAMES = ("f", "w", "k11", "k12", "k21", "k22", "J1", "J2", "JF", "kon", "koff", "kcoop", "kse", "kse0",

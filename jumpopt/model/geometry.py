@@ -7,6 +7,7 @@ toe). Relative joint angles phi_rel_j = phi_(j+1) - phi_j in rad; lengths in m.
 import numpy as np
 from numba import njit
 
+from . import numba_cache  # noqa: F401  (before any cached @njit; docs/model.md §8)
 from .params import MP_A0, MP_A1, MP_A2
 
 

@@ -9,6 +9,8 @@ import math
 
 from numba import njit
 
+from . import numba_cache  # noqa: F401  (before any cached @njit; docs/model.md §8)
+
 FL_QUARTIC = 0
 FL_PARABOLIC = 1
 FV_2019 = 0

@@ -49,6 +49,8 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
+from . import numba_cache  # noqa: F401  (before any cached @njit; docs/model.md §8)
+
 __all__ = [
     "HuxleyRates",
     "rate_f",

@@ -54,6 +54,7 @@ from llvmlite import ir
 from numba import types
 from numba.extending import intrinsic
 
+from . import numba_cache  # noqa: F401  (before any cached @njit; docs/model.md §8)
 from .jit import NO_REFCOUNT
 
 __all__ = [

@@ -9,6 +9,8 @@ as a test oracle). Lengths in m, masses in kg, inertias in kg m^2, angles in rad
 import numpy as np
 from numba import njit
 
+from . import numba_cache  # noqa: F401  (before any cached @njit; docs/model.md §8)
+
 
 @njit(cache=True)
 def chain_coefficients(l, d):

@@ -5,6 +5,8 @@ Lengths in m, forces in N, stiffness coefficients in N/m^2.
 """
 from numba import njit
 
+from . import numba_cache  # noqa: F401  (before any cached @njit; docs/model.md §8)
+
 
 @njit(cache=True)
 def spring_force(length, slack, k):

@@ -12,6 +12,7 @@ import math
 
 import numba
 
+from . import numba_cache  # noqa: F401  (before any cached @njit; docs/model.md §8)
 from .jit import NO_REFCOUNT
 
 TWO_OVER_PI = 6.36619772367581382433e-01

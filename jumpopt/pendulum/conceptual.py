@@ -15,7 +15,10 @@ from numba import njit
 
 from ..fibre import kernels as K
 from ..fibre.ce import DM_OUT, MUSCLE_RHS_SIG, dm_rhs
-from ..model import biophysical as B
+from ..model import (
+    biophysical as B,
+    numba_cache,  # noqa: F401  (before any cached @njit; docs/model.md §8)
+)
 
 GRAV, DAMP, GAIN, ARM, L_START = 9.81 * 3.5, 0.8, 150.0, 10.0, -40.0
 SCALE = {"JF": 2.0, "k11": 0.15, "k12": 0.3, "k21": 0.22, "k22": 0.3}   # multipliers of the Part-1 set

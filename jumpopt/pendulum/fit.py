@@ -16,7 +16,10 @@ from numba import njit
 
 from ..fibre import kernels as K
 from ..fibre.ce import MUSCLE_RHS_SIG
-from ..model import biophysical as B
+from ..model import (
+    biophysical as B,
+    numba_cache,  # noqa: F401  (before any cached @njit; docs/model.md §8)
+)
 
 START = {"f": 586.7, "k11": 16.93, "k12": 2.0, "k21": 291.9, "k22": 0.1357, "JF": 70.81, "Fscale": 2.0}
 FREE_DEFAULT = ("f", "k11", "k21", "k22")

@@ -16,7 +16,7 @@ import numpy as np
 from numba import njit
 
 from ..errors import ConfigError
-from ..model import numba_cache  # noqa: F401  (the package-wide cache stamp, before any @njit)
+from ..model import numba_cache  # noqa: F401  (before any cached @njit; docs/model.md §8)
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "pendulum_leg.toml"
 MUSCLES = ("bifemlh", "bifemsh", "rect_fem", "vas_int", "med_gas")

@@ -13,7 +13,10 @@ import math
 from numba import njit
 
 from ..fibre.ce import MUSCLE_RHS_SIG
-from ..model import biophysical as B
+from ..model import (
+    biophysical as B,
+    numba_cache,  # noqa: F401  (before any cached @njit; docs/model.md §8)
+)
 from . import geometry as G, muscle as U
 
 CE_HILL, CE_DM = 0, 1

@@ -12,7 +12,10 @@ import math
 
 from numba import njit
 
-from ..model import biophysical as B
+from ..model import (
+    biophysical as B,
+    numba_cache,  # noqa: F401  (before any cached @njit; docs/model.md §8)
+)
 
 MP_FMAX, MP_LMO, MP_LTS, MP_ALPHA0, MP_VMAX = range(5)
 NMPAR = 5

@@ -11,7 +11,11 @@ import math
 
 from numba import njit
 
-from ..model import activation as act, params as P
+from ..model import (
+    activation as act,
+    numba_cache,  # noqa: F401  (before any cached @njit; docs/model.md §8)
+    params as P,
+)
 from ..model.geometry import mtc_kinematics
 from ..model.skeleton import heel_moment
 from ..model.tendon import spring_force, spring_stiffness

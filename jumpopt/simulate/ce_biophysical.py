@@ -22,7 +22,11 @@ import math
 import numpy as np
 from numba import njit
 
-from ..model import biophysical as B, params as P
+from ..model import (
+    biophysical as B,
+    numba_cache,  # noqa: F401  (before any cached @njit; docs/model.md §8)
+    params as P,
+)
 from ..model.hill import force_length
 from ..model.tendon import spring_force, spring_stiffness
 from .body import active_state, compose_jump, muscle_geometry

@@ -18,7 +18,11 @@ Q0_<m>, DRX_<m>; with biophysical.snapshot_every > 0 the snapshots hold N_on, Q0
 import numpy as np
 from numba import njit
 
-from ..model import biophysical as B, params as P
+from ..model import (
+    biophysical as B,
+    numba_cache,  # noqa: F401  (before any cached @njit; docs/model.md §8)
+    params as P,
+)
 from ..model.hill import force_length
 from .body import (
     active_state,

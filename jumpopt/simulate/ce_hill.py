@@ -8,7 +8,10 @@ active state and return its SEE force; the jump's `rhs` and the fibre task compo
 import numpy as np
 from numba import njit
 
-from ..model import params as P
+from ..model import (
+    numba_cache,  # noqa: F401  (before any cached @njit; docs/model.md §8)
+    params as P,
+)
 from ..model.hill import force_length, hill_velocity
 from ..model.tendon import spring_force
 from .body import compose_jump

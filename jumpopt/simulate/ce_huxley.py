@@ -35,7 +35,10 @@ import pandas as pd
 from numba import njit
 
 from ..config import MUSCLES
-from ..model import params as P
+from ..model import (
+    numba_cache,  # noqa: F401  (before any cached @njit; docs/model.md §8)
+    params as P,
+)
 from ..model.hill import force_length
 from ..model.huxley import HuxleyRates, bin_grid, bin_rate, force_normaliser, n_iso_vec
 from .body import WS_DY, WS_N_DY, compose_jump, mtc_springs, muscle_geometry

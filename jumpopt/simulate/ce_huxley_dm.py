@@ -30,7 +30,10 @@ import math
 import numpy as np
 from numba import njit
 
-from ..model import params as P
+from ..model import (
+    numba_cache,  # noqa: F401  (before any cached @njit; docs/model.md §8)
+    params as P,
+)
 from ..model.hill import force_length
 from ..model.moments import DMRates, moments_from_shape, shape_rates, steady_shape, true_iso_moments
 from .body import compose_jump, mtc_springs

@@ -28,7 +28,11 @@ import math
 import numpy as np
 from numba import njit
 
-from ..model import activation as act, params as P
+from ..model import (
+    activation as act,
+    numba_cache,  # noqa: F401  (before any cached @njit; docs/model.md §8)
+    params as P,
+)
 from ..model.hill import force_length
 from ..model.huxley import HuxleyRates, n_iso_vec, rate_f, rate_g, rates_fused
 from ..model.tendon import spring_force, spring_stiffness

@@ -50,6 +50,7 @@ from numba.core import cgutils
 from numba.core.types import CompileResultWAP
 from numba.extending import intrinsic
 
+from ..model import numba_cache  # noqa: F401  (before any cached @njit; docs/model.md §8)
 from .body import MAX_DY_RANGES, N_WS, WS_DY, WS_N_DY
 from .layout import (
     ADVANCE_TYPE,

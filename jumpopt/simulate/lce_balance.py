@@ -8,6 +8,7 @@ import math
 
 from numba import njit
 
+from ..model import numba_cache  # noqa: F401  (before any cached @njit; docs/model.md §8)
 from ..model.tendon import spring_force, spring_stiffness
 from .layout import NO_REFCOUNT
 
