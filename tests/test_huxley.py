@@ -142,6 +142,27 @@ def _full_range_rhs(sim, y, z, stim):
     return dy, w
 
 
+def _heun_walk(y, z, sp, mp, cp, ip, after_rhs, after_advance, steps=300, h=1e-5):
+    """Heun steps of the reference CE at full stimulation with the integrator's two reused derivative buffers:
+    after_rhs(y1, z, dy, w, ws) after each rhs call, after_advance(y1 before, y1 after, z, z_new, ws) after each advance."""
+    stim = np.ones(6)
+    k1, k2, z_new = np.zeros_like(y), np.zeros_like(y), z.copy()
+    w, ws = np.zeros(L.NW), np.zeros(N_WS)
+    ce_huxley.rhs(0.0, y, z, stim, sp, mp, cp, ip, k1, w, ws)
+    for _ in range(steps):
+        y1 = y + h * k1
+        ce_huxley.rhs(0.0, y1, z, stim, sp, mp, cp, ip, k2, w, ws)
+        after_rhs(y1, z, k2, w, ws)
+        y1 = y + 0.5 * h * (k1 + k2)
+        ce_huxley.rhs(0.0, y1, z, stim, sp, mp, cp, ip, k2, w, ws)
+        after_rhs(y1, z, k2, w, ws)
+        before = y1.copy()
+        assert ce_huxley.advance(0.0, y, h, y1, z, z_new, stim, sp, mp, cp, ip) == L.ST_OK
+        after_advance(before, y1, z, z_new, ws)
+        z, z_new = z_new, z
+        y, k1, k2 = y1, k2, k1
+
+
 def test_occupied_range_equals_full_sweep(p1_run, huxley_config):
     """From take-off (vasti shortening fast: bridges dragged far below x = 0) 300 Heun steps touching only the
     occupied bins, with the integrator's two reused derivative buffers, give every derivative entry and F_CE of a
@@ -158,26 +179,19 @@ def test_occupied_range_equals_full_sweep(p1_run, huxley_config):
     x = x0s + dx * np.arange(int(cp[base + ce_huxley.M_NBINS])) + shift
     n = y[off:off + x.size]
     assert x[n > 1e-12 * n.max()].min() < -0.5          # the test state has bridges far below the support
-    stim = np.ones(6)
-    k1, k2, z_new = np.zeros_like(y), np.zeros_like(y), z.copy()
-    w, ws = np.zeros(L.NW), np.zeros(N_WS)
-    h = 1e-5
-    ce_huxley.rhs(0.0, y, z, stim, sp, mp, cp, ip, k1, w, ws)
-    shrunk = 0
-    for step in range(300):
-        y1 = y + h * k1
-        ce_huxley.rhs(0.0, y1, z, stim, sp, mp, cp, ip, k2, w, ws)
-        ref, w_ref = _full_range_rhs(sim, y1, z, stim)
+
+    def after_rhs(y1, z, k2, w, ws):
+        ref, w_ref = _full_range_rhs(sim, y1, z, np.ones(6))
         np.testing.assert_allclose(k2, ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())
         np.testing.assert_allclose(L.W.get(w, "fce"), L.W.get(w_ref, "fce"), rtol=0, atol=1e-12 * FMAX.min())
-        y1 = y + 0.5 * h * (k1 + k2)
-        ce_huxley.rhs(0.0, y1, z, stim, sp, mp, cp, ip, k2, w, ws)
-        ref, w_ref = _full_range_rhs(sim, y1, z, stim)
-        np.testing.assert_allclose(k2, ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())
-        assert ce_huxley.advance(0.0, y, h, y1, z, z_new, stim, sp, mp, cp, ip) == L.ST_OK
-        shrunk += int(z_new[2 * vas] > z[2 * vas] or z_new[2 * vas + 1] < z[2 * vas + 1])
-        z, z_new = z_new, z
-        y, k1, k2 = y1, k2, k1
+
+    shrunk = 0
+
+    def after_advance(before, y1, z_old, z_new, ws):
+        nonlocal shrunk
+        shrunk += int(z_new[2 * vas] > z_old[2 * vas] or z_new[2 * vas + 1] < z_old[2 * vas + 1])
+
+    _heun_walk(y, z, sp, mp, cp, ip, after_rhs, after_advance)
     assert shrunk > 0                                   # the range moved: stale bins had to be zeroed
 
 
@@ -210,29 +224,20 @@ def test_derivative_is_zero_outside_the_reported_ranges(p1_run, huxley_config):
     sim = Simulator(huxley_config)
     cp, sp, mp, ip = sim.setup.cp, sim.arrays.sp, sim.mp.copy(), sim.arrays.ip
     y, z = p1_run.state["y"].copy(), p1_run.state["z"].copy()
-    stim = np.ones(6)
-    k1, k2, z_new = np.zeros_like(y), np.zeros_like(y), z.copy()
-    w, ws = np.zeros(L.NW), np.zeros(N_WS)
-    h = 1e-5
-    ce_huxley.rhs(0.0, y, z, stim, sp, mp, cp, ip, k1, w, ws)
-    pruned = 0
-    for step in range(300):
-        y1 = y + h * k1
-        ce_huxley.rhs(0.0, y1, z, stim, sp, mp, cp, ip, k2, w, ws)
+    def after_rhs(y1, z, k2, w, ws):
         inside, disjoint = _reported_mask(ws, y.size)
         assert disjoint and inside.sum() < 0.1 * y.size and inside[:L.N_SHARED].all()
         assert not k2[~inside].any()
-        y1 = y + 0.5 * h * (k1 + k2)
-        ce_huxley.rhs(0.0, y1, z, stim, sp, mp, cp, ip, k2, w, ws)
-        inside, disjoint = _reported_mask(ws, y.size)
-        assert disjoint and not k2[~inside].any()
-        before = y1.copy()
-        assert ce_huxley.advance(0.0, y, h, y1, z, z_new, stim, sp, mp, cp, ip) == L.ST_OK
+
+    pruned = 0
+
+    def after_advance(before, y1, z_old, z_new, ws):
+        nonlocal pruned
         changed = before != y1
-        assert not changed[~inside].any()
+        assert not changed[~_reported_mask(ws, y.size)[0]].any()
         pruned += int(changed.sum())
-        z, z_new = z_new, z
-        y, k1, k2 = y1, k2, k1
+
+    _heun_walk(y, z, sp, mp, cp, ip, after_rhs, after_advance)
     assert pruned > 0                                   # pruning happened, inside the ranges
 
 
