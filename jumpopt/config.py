@@ -291,7 +291,7 @@ class RunConfig:
     workers: int = 0                  # processes or Dask workers to start; 0: os.cpu_count()
     scheduler: str = ""               # Dask scheduler address (e.g. "tcp://host:8786"); "": a LocalCluster
     connect_timeout: float = 10.0     # s, to reach the Dask scheduler
-    chunksize: int = 0                # simulations per task; 0: guided (long tasks first, single ones last)
+    chunksize: int = 0                # simulations per task; 0: one per claim (process), guided (dask, serial: one task)
     retries: int = 3                  # resubmissions of a generation's lost tasks after a worker dies
     checkpoint_seconds: float = 1.0   # s between commits (summary, checkpoint, best.json); 0: every generation
     progress: bool = True             # tqdm progress bar on stderr

@@ -145,6 +145,37 @@ class Slow:
         return item, os.getpid()
 
 
+class WaitForOthers:
+    """Picklable callable: item 0 returns only once every other item has run (each leaves a file in `folder`)."""
+
+    def __init__(self, n: int, folder, timeout: float = 60.0):
+        self.n, self.folder, self.timeout = n, str(folder), timeout
+
+    def __call__(self, item):
+        import time
+        if item != 0:
+            Path(self.folder, str(item)).touch()
+            return item, os.getpid(), 0
+        t0 = time.monotonic()
+        while len(os.listdir(self.folder)) < self.n - 1:
+            if time.monotonic() - t0 > self.timeout:
+                raise TimeoutError(f"item 0 waited {self.timeout} s for the other {self.n - 1} items")
+            time.sleep(0.005)
+        return item, os.getpid(), len(os.listdir(self.folder))
+
+
+class RaisesAt:
+    """Picklable callable: item `bad` raises ValueError, the others return item * 2."""
+
+    def __init__(self, bad: int):
+        self.bad = bad
+
+    def __call__(self, item):
+        if item == self.bad:
+            raise ValueError(f"item {item} is bad")
+        return item * 2
+
+
 _CALLS = 0
 
 

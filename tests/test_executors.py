@@ -11,7 +11,7 @@ import pytest
 from jumpopt.runner import DaskPool, ExecutorError, Pool, ProcessPool, SerialExecutor, SerialPool, optimize
 from jumpopt.runner.rundir import RunDir
 
-from runner_helpers import AlwaysDie, DieOnce, Slow, assert_same_run, tiny_config
+from runner_helpers import AlwaysDie, DieOnce, RaisesAt, Slow, WaitForOthers, assert_same_run, tiny_config
 
 
 @pytest.fixture(scope="module")
@@ -56,6 +56,30 @@ def test_pool_keeps_submission_order_and_warms_parent_first(tmp_path):
     guided = Pool(Slow(1), SerialExecutor(), workers=2).chunk_sizes(100)   # a quarter of what is left, then ones
     assert guided == [25, 19, 14, 11, 8, 6, 5, 3, 3, 2, 1, 1, 1, 1] and sum(guided) == 100
     assert Pool(Slow(1), SerialExecutor(), workers=2, chunksize=30).chunk_sizes(100) == [30, 30, 30, 10]
+
+
+def test_process_workers_pull_their_items(tmp_path):
+    """Item 0 blocks until all 39 others have run: only a pool whose free worker takes the next item finishes.
+
+    A fixed split (20 items each, or the guided 10, 8, ... tasks) would leave items behind the blocked one.
+    """
+    folder = tmp_path / "done"
+    folder.mkdir()
+    with ProcessPool(WaitForOthers(40, folder), workers=2) as pool:
+        assert pool.chunk_sizes(40) == [1] * 40
+        out = pool.map(range(40))
+    assert [r[0] for r in out] == list(range(40)) and out[0][2] == 39
+    blocked = out[0][1]
+    assert all(pid != blocked for _, pid, _ in out[1:])     # the other worker ran every other item
+
+
+def test_process_worker_exception_reaches_the_caller_and_the_pool_lives_on():
+    """fn raising in a worker: the same exception in the parent; the next batch runs on the same workers."""
+    with ProcessPool(RaisesAt(5), workers=2) as pool:
+        with pytest.raises(ValueError, match=r"^item 5 is bad$"):
+            pool.map(range(12))
+        assert pool.map([1, 2, 3]) == [2, 4, 6]
+        assert pool.map(range(6, 30)) == [2 * i for i in range(6, 30)] and pool.restarts == 0
 
 
 def test_same_seed_same_run_on_every_executor(reference):

@@ -41,7 +41,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .encoding import check_bits, check_coding, decode, genome_from_hex, genome_key
+from .encoding import check_bits, check_coding, decode, genome_from_hex, genome_key, genome_keys
 from .operators import breed, check_crossover
 
 STATE_VERSION = 1
@@ -211,7 +211,7 @@ class GeneticAlgorithm:
             "version": STATE_VERSION,
             "config": self.config(),
             "generation": self._generation,
-            "population": [genome_key(g) for g in self._population],
+            "population": genome_keys(self._population),
             "best": best,
             "rng": _plain(self._rng.bit_generator.state),
         }

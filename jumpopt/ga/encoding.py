@@ -133,7 +133,9 @@ def genome_keys(genomes):
     g = np.asarray(genomes, dtype=np.uint8)
     n_digits = -(-g.shape[1] // 4)
     packed = np.packbits(g, axis=1)
-    return [row.tobytes().hex()[:n_digits] for row in packed]
+    digits = packed.tobytes().hex()            # one conversion for the population; each row is 2 * width digits
+    width = 2 * packed.shape[1]
+    return [digits[i:i + n_digits] for i in range(0, width * len(packed), width)]
 
 
 def genome_hex(genome, bits, n_genes):

@@ -5,13 +5,13 @@ the per-task overhead stays small against a millisecond simulation), the chunks 
 and the results come back in submission order whatever finished first. Three kinds:
 
 - `SerialPool`: runs in the calling process (`SerialExecutor`, a synchronous Executor).
-- `ProcessPool`: a `ProcessPoolExecutor` (spawned workers, started with SIGINT blocked, so Ctrl-C
-  is the parent's alone from the first instruction of a worker on). The callable travels once, to each
-  worker's initializer, and a task carries only its chunk. Its optional ``warm()``
+- `ProcessPool`: spawned workers of its own (started with SIGINT blocked, so Ctrl-C is the parent's
+  alone from the first instruction of a worker on) that pull their chunks from a shared counter: one
+  pipe per worker, the batch pickled once, one answer per worker and batch, no dispatch thread in the
+  parent (docs/model.md §12.2). The callable travels once, when a worker starts. Its optional ``warm()``
   runs once in the parent before the pool starts (so the Numba cache is compiled once, not raced
-  by the workers) and then in each worker's initializer (which loads it). A worker that dies
-  (`BrokenProcessPool`) costs only a new pool: the chunks not yet returned are resubmitted, up to
-  ``retries`` times per batch.
+  by the workers) and then in each worker (which loads it). A worker that dies (`WorkerLost`) costs
+  new workers and the batch again, up to ``retries`` times per batch.
 - `DaskPool`: ``distributed.Client(address, timeout=...).get_executor()``, or a `LocalCluster`
   (processes, one thread each) when no address is given; the cluster's threads, and so every worker
   they spawn (restarts included), start with SIGINT blocked. Dask reschedules the tasks of a dead
@@ -26,9 +26,10 @@ import contextlib
 import logging
 import math
 import multiprocessing
+import multiprocessing.connection
 import os
 import signal
-from concurrent.futures.process import BrokenProcessPool
+from multiprocessing.reduction import ForkingPickler
 
 from .._optional import require
 from ..errors import JumpoptError
@@ -43,14 +44,6 @@ def _apply(fn, chunk):
     return [fn(item) for item in chunk]
 
 
-_WORKER_FN = None     # in a ProcessPool worker: the callable its initializer received
-
-
-def _apply_worker_fn(chunk):
-    """One ProcessPool task: the worker's own fn over a chunk (fn travels once, with the initializer)."""
-    return [_WORKER_FN(item) for item in chunk]
-
-
 def _warm(fn) -> None:
     """Call fn.warm() when fn has one (builds and compiles what a worker needs)."""
     warm = getattr(fn, "warm", None)
@@ -59,10 +52,8 @@ def _warm(fn) -> None:
 
 
 def _worker_init(fn) -> None:
-    """Process-pool initializer: leave Ctrl-C to the parent, keep fn for the tasks, then warm it."""
-    global _WORKER_FN
+    """Process-pool worker start: leave Ctrl-C to the parent, then warm fn."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)   # also drops a SIGINT pending since the spawn
-    _WORKER_FN = fn
     _warm(fn)
 
 
@@ -199,33 +190,159 @@ class SerialPool(Pool):
         return super().chunk_sizes(n) if self.chunksize > 0 else [n]
 
 
+class WorkerLost(ExecutorError):
+    """A ProcessPool worker exited (or its pipe closed) before it answered a batch."""
+
+
+def _pull_worker(conn, fn, claimed, lock) -> None:
+    """ProcessPool worker: warm fn, then per batch claim chunks from the shared counter and answer once.
+
+    A batch is (items, bounds): chunk k is items[bounds[k]:bounds[k + 1]]. The answer is ("ok", [(start,
+    results), ...]) for the chunks this worker claimed, or ("error", exception) after fn raised (the counter is
+    then moved past the end, so the other workers stop claiming). None ends the worker.
+    """
+    _worker_init(fn)
+    while True:
+        batch = conn.recv()
+        if batch is None:
+            return
+        items, bounds = batch
+        n_chunks, done = len(bounds) - 1, []
+        try:
+            while True:
+                with lock:
+                    k = claimed.value
+                    claimed.value = k + 1
+                if k >= n_chunks:
+                    break
+                lo, hi = bounds[k], bounds[k + 1]
+                done.append((lo, [fn(item) for item in items[lo:hi]]))
+        except Exception as exc:
+            with lock:
+                claimed.value = n_chunks
+            try:
+                conn.send(("error", exc))
+            except Exception:  # an exception that does not pickle
+                conn.send(("error", ExecutorError(f"{type(exc).__name__}: {exc}")))
+            continue
+        conn.send(("ok", done))
+
+
 class ProcessPool(Pool):
-    """A local pool of spawned worker processes, warmed by an initializer, rebuilt when a worker dies."""
+    """Spawned worker processes that pull their own chunks: one pipe per worker and a shared claim counter.
+
+    The parent pickles a batch once, sends it down every worker's pipe and sleeps until each worker has
+    answered with the chunks it claimed (a lock-guarded counter in shared memory hands out the chunks, so no
+    parent thread dispatches or collects tasks while the workers simulate, and a worker that finishes early
+    takes the next chunk at once). The default chunk is one item (a claim costs a lock, about a microsecond).
+    A worker that dies (`WorkerLost`) costs a new set of workers and the batch again, up to ``retries`` times.
+    """
 
     kind = "process"
-    LOST = (BrokenProcessPool,)
+    LOST = (WorkerLost,)
 
     def __init__(self, fn, workers: int = 0, chunksize: int = 0, retries: int = 3, start_method: str = "spawn"):
         _warm(fn)  # in the parent, before any worker exists: the Numba cache is compiled once
         self._context = multiprocessing.get_context(start_method)
         workers = workers or cpu_count()
         super().__init__(fn, None, workers, chunksize, retries)
-        self.executor = self._start()
+        self._procs, self._conns = [], []
+        self._start()
 
-    def _start(self) -> cf.ProcessPoolExecutor:
-        return cf.ProcessPoolExecutor(max_workers=self.workers, mp_context=self._context,
-                                      initializer=_worker_init, initargs=(self.fn,))
+    def chunk_sizes(self, n: int) -> list[int]:
+        """Items per claim for a batch of n: chunksize, or 1 when it is 0."""
+        size = self.chunksize if self.chunksize > 0 else 1
+        return [min(size, n - i) for i in range(0, n, size)]
 
-    def _submit(self, chunk) -> cf.Future:
-        """One task (the chunk alone: fn is the worker's); SIGINT is blocked meanwhile, since submit may spawn a
-        worker (and its manager thread)."""
+    def _start(self) -> None:
+        """Spawn the workers (SIGINT blocked meanwhile, so they inherit the block) with a fresh counter."""
+        self._claimed = self._context.RawValue("q", 0)
+        self._busy = False
+        self._lock = self._context.Lock()
         with _sigint_blocked():
-            return self.executor.submit(_apply_worker_fn, chunk)
+            for _ in range(self.workers):
+                parent_end, child_end = self._context.Pipe()
+                proc = self._context.Process(target=_pull_worker, daemon=True,
+                                             args=(child_end, self.fn, self._claimed, self._lock))
+                proc.start()
+                child_end.close()
+                self._procs.append(proc)
+                self._conns.append(parent_end)
+
+    def _run_batch(self, payload: bytes) -> tuple[list, BaseException | None]:
+        """Send the pickled batch to every worker; (the (start, results) pairs of all, fn's first exception)."""
+        self._claimed.value = 0
+        self._busy = True
+        try:
+            for conn in self._conns:
+                conn.send_bytes(payload)
+        except OSError as exc:
+            raise WorkerLost(f"a worker's pipe closed ({exc})") from None
+        done, error, waiting = [], None, list(self._conns)
+        while waiting:
+            for conn in multiprocessing.connection.wait(waiting):
+                try:
+                    kind, value = conn.recv()
+                except (EOFError, OSError):
+                    raise WorkerLost("a worker exited during a batch") from None
+                waiting.remove(conn)
+                if kind == "ok":
+                    done.extend(value)
+                elif error is None:
+                    error = value
+        self._busy = False
+        return done, error
+
+    def map(self, items) -> list:
+        """fn(item) for every item, in order; a batch that lost a worker runs again on new workers."""
+        items = list(items)
+        if not items:
+            return []
+        bounds = [0]
+        for size in self.chunk_sizes(len(items)):
+            bounds.append(bounds[-1] + size)
+        payload = bytes(ForkingPickler.dumps((items, bounds)))
+        losses = 0
+        while True:
+            try:
+                done, error = self._run_batch(payload)
+                break
+            except WorkerLost as exc:
+                losses += 1
+                if losses > self.retries:
+                    raise ExecutorError(f"run.retries: workers were lost {losses} times in one batch of "
+                                        f"{len(items)} (last: {type(exc).__name__}: {exc})") from None
+                self.restarts += 1
+                self.restart()
+        if error is not None:
+            raise error
+        out = [None] * len(items)
+        for start, results in done:
+            out[start:start + len(results)] = results
+        return out
+
+    def _stop(self, timeout: float) -> None:
+        """Ask the workers to end, give them `timeout` s, then terminate the rest."""
+        for conn in self._conns:
+            with contextlib.suppress(OSError):
+                conn.send(None)
+        for proc in self._procs:
+            proc.join(timeout)
+            if proc.is_alive():
+                proc.terminate()
+                proc.join()
+        for conn in self._conns:
+            conn.close()
+        self._procs, self._conns = [], []
 
     def restart(self) -> None:
-        """Drop the broken pool and start a new one."""
-        self.executor.shutdown(wait=False, cancel_futures=True)
-        self.executor = self._start()
+        """Drop every worker (a survivor may be mid-batch) and start new ones."""
+        self._stop(0.0)
+        self._start()
+
+    def close(self) -> None:
+        """End the workers: idle ones by message, ones inside a batch (after Ctrl-C) by SIGTERM at once."""
+        self._stop(0.0 if self._busy else 1.0)
 
 
 def _dask_lost() -> tuple:

@@ -140,7 +140,7 @@ class _Logger:
     def evaluate(self, pool: Pool):
         """The controller's evaluate: switch times (n, 6) -> fitness (n,), keeping the records."""
         def evaluate(x):
-            self.last_records = pool.map([tuple(float(t) for t in row) for row in x])
+            self.last_records = pool.map([tuple(row) for row in np.asarray(x, dtype=np.float64).tolist()])
             return [r["fitness"] for r in self.last_records]
         return evaluate
 
