@@ -153,6 +153,61 @@ def test_fast_exp_and_upper_tail_match_libm():
                                          0.5 * math.erfc(t / math.sqrt(2.0))), rel=1e-14)
 
 
+@pytest.mark.filterwarnings("ignore::scipy.integrate.IntegrationWarning")   # near-zero odd moments: abs bound
+def test_hermite_moments_match_adaptive_quadrature():
+    """D_n[k] = E[k He_n(tau)] and D_n[g] (n = 0..5), the loss table's values and derivatives, = adaptive quadrature."""
+    f1, g1, g2, g3, eps = RATES
+    he = [lambda t: 1.0, lambda t: t, lambda t: t * t - 1, lambda t: t ** 3 - 3 * t, lambda t: t ** 4 - 6 * t * t + 3,
+          lambda t: t ** 5 - 10 * t ** 3 + 15 * t]
+    k = lambda x: rate_f(x, f1, eps) + rate_g(x, g1, g2, g3, eps)          # noqa: E731
+    for p, s in ((0.52, 0.256), (0.02, 0.1), (1.4, 0.5)):
+        dk, dg = DM.hermite_moments(np.array([p]), np.array([s]), *RATES)
+        for n in range(6):
+            wk = _gauss_integral(lambda x, n=n: k(x) * he[n]((x - p) / s), p, s * s)
+            wg = _gauss_integral(lambda x, n=n: rate_g(x, g1, g2, g3, eps) * he[n]((x - p) / s), p, s * s)
+            assert dk[n, 0] == pytest.approx(wk, rel=1e-9, abs=1e-9 * f1)
+            assert dg[n, 0] == pytest.approx(wg, rel=1e-9, abs=1e-9 * f1)
+
+
+def test_loss_table_matches_the_exact_losses():
+    """table_losses = (E0, C1, D2, Eg) of loss_moments (16 nodes) within 1e-4 s^-1 in the table domain (measured 3.5e-5).
+
+    E0 ~ 1e3 s^-1: 1e-7 relative, 1e5 x below the closure error; a wrong derivative column or row gives > 1e-2.
+    """
+    f1, g1, g2, g3, eps = RATES
+    lt = DM.loss_table(*RATES)
+    exact = DM.DMRates(nq=16)
+    rng = np.random.default_rng(5)
+    n = 400
+    ps = np.r_[rng.uniform(DM.LT_P_LO, DM.LT_P_HI, n), DM.LT_P_LO, DM.LT_P_HI, 0.5198]
+    ss = np.r_[np.exp(rng.uniform(math.log(DM.LT_S_LO), math.log(DM.LT_S_HI), n)), DM.LT_S_LO, DM.LT_S_HI * 0.9999,
+               0.2564]
+    err = np.zeros(4)
+    for p, s in zip(ps, ss):
+        var = s * s
+        e0, e1, e2, eg = DM.loss_moments(1.0, p, var, *RATES, exact.tab, exact.nq)
+        want = np.array([e0, e1 - p * e0, (e2 - 2 * p * e1 + (p * p - var) * e0) / var, eg])
+        err = np.maximum(err, np.abs(np.array(DM.table_losses(lt, p, math.log(var))) - want))
+    print("max |table - exact| (E0, C1, D2, Eg):", err)
+    assert err.max() < 1e-4 and err.min() > 0.0
+
+
+def test_shape_rates_table_is_shape_rates_to_the_table_error(rates):
+    """The kernel's rates: shape_rates within the table error inside its domain, the same (1e-12) outside."""
+    lt = DM.loss_table(*RATES)
+    args = (*rates.s, *RATES, rates.tab, rates.nq)
+    for z, a, inside in (((-0.7, 0.52, 2 * math.log(0.256)), 0.8, True), ((-2.0, 1.3, 2 * math.log(0.15)), 0.1, True),
+                         ((-1.0, 0.2, 2 * math.log(0.5)), 1.0, True), ((-1.0, 3.0, -2.7), 0.5, False),
+                         ((-1.0, 0.5, 2 * math.log(0.05)), 0.5, False), ((-5.0, -1.5, 0.5), 0.02, False)):
+        got = np.array(DM.shape_rates_table(*z, a, *args, lt))
+        want = np.array(DM.shape_rates(*z, a, *args))
+        if inside:
+            np.testing.assert_allclose(got, want, rtol=0, atol=1e-4 * np.abs(want).max())
+            assert np.any(got != want)
+        else:
+            np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12 * np.abs(want).max())
+
+
 def test_quadrature_does_not_dominate():
     """The steady DM F-v with 6 Gauss-Legendre nodes per blend equals 32 nodes within 1e-9 F0 (closure error ~1e-2)."""
     v = np.array([-8.0, -1.0, 2.0, 8.0])

@@ -34,6 +34,13 @@ whole line, which converges slowly across the C1 kinks of the rates). Cost (docs
 upper-tail masses come from Cody's (1969) rational erfc and the exp of the density at each breakpoint (no libm
 erfc), and the blend sums are one vectorised loop around a branch-free exp (`fast_exp`).
 
+Tabulated losses (docs/model.md §11.3 (8))
+------------------------------------------
+The kernel (`shape_rates_table`) reads the losses inside a domain of shapes around the jumps' from a table
+(`loss_table`) of E0 = E[k], C1 = E[(x - p) k], D2 = E[((x - p)^2 - sigma^2) k] / sigma^2 and Eg = E[g] on
+(p, ln sigma^2), with exact derivatives from the Hermite moments E[k He_n(tau)] (`hermite_moments`), interpolated
+by bicubic Hermite (`table_losses`; error < 1e-4 s^-1, 1e-8 relative); outside the domain the exact losses.
+
 State variables and guards (docs/model.md §11.3)
 ----------------------------------------------
 The simulation integrates the shape state z = (ln Q0, p, ln sigma^2) (`shape_rates`), an exact change of
@@ -46,6 +53,7 @@ factor Q0 in the losses (Phi_l = Q0 E[x^l k]) and uses the source shape for Q0 <
 """
 from __future__ import annotations
 
+import functools
 import math
 
 import numba
@@ -60,6 +68,7 @@ from .jit import NO_REFCOUNT
 __all__ = [
     "P_MIN", "P_MAX", "S2_MIN", "S2_MAX", "Q0_TINY",
     "blend_table", "source_moments", "gaussian_shape", "loss_moments", "moment_rates", "full_rates", "shape_rates",
+    "hermite_moments", "loss_table", "table_losses", "shape_rates_table", "LT_P_LO", "LT_P_HI", "LT_S_LO", "LT_S_HI",
     "shape_from_moments", "moments_from_shape", "DMRates",
     "true_iso_moments", "steady_shape", "steady_moments", "isometric_moments", "dm_steady_fv",
 ]
@@ -115,6 +124,109 @@ def true_iso_moments(f1, g1, g2, g3, eps, nq=64):
         x = centre + eps * t
         n = np.array([n_iso(v, f1, g1, g2, g3, eps) for v in x])
         out += np.array([float(np.sum(eps * wt * n * x ** k)) for k in range(3)])
+    return out
+
+
+_HE = ((1.0,), (0.0, 1.0), (-1.0, 0.0, 1.0), (0.0, -3.0, 0.0, 1.0), (3.0, 0.0, -6.0, 0.0, 1.0),
+       (0.0, 15.0, 0.0, -10.0, 0.0, 1.0))     # probabilists' Hermite polynomials He_0..He_5, coefficients of tau^j
+
+
+def _std_moments_np(ta, tb, jmax):
+    """M_j = int_ta^tb tau^j phi(tau) dtau, j = 0..jmax, for arrays ta < tb (+-inf allowed; numpy, setup only)."""
+    from scipy.special import ndtr
+    fa, fb = np.isfinite(ta), np.isfinite(tb)
+    ta0, tb0 = np.where(fa, ta, 0.0), np.where(fb, tb, 0.0)
+    pa = np.where(fa, _INV_SQRT2PI * np.exp(-0.5 * ta0 * ta0), 0.0)
+    pb = np.where(fb, _INV_SQRT2PI * np.exp(-0.5 * tb0 * tb0), 0.0)
+    m = [np.where(ta > 0.0, ndtr(-ta) - ndtr(-tb), ndtr(tb) - ndtr(ta)), pa - pb]
+    for j in range(2, jmax + 1):
+        m.append((j - 1) * m[j - 2] + ta0 ** (j - 1) * pa - tb0 ** (j - 1) * pb)
+    return m
+
+
+def hermite_moments(p, sigma, f1, g1, g2, g3, eps, ngl=32):
+    """D_n[k] = E[k He_n(tau)] and D_n[g] = E[g He_n(tau)], n = 0..5, k = f + g, over N(p, sigma^2) [s^-1] (A.3).
+
+    Arrays (6, N) for arrays p, sigma of N shapes (numpy, setup only; docs/model.md §11.3 (8)). sigma^n d^n/dp^n E[h]
+    = D_n[h], and dE/d(sigma^2) = E_pp / 2 (the heat equation): every derivative of the loss table comes from these.
+    The polynomial pieces exactly (truncated normal moments up to tau^7), the blends by ngl-point Gauss-Legendre.
+    """
+    p, s = np.asarray(p, float), np.asarray(sigma, float)
+    dk, dg = np.zeros((6,) + p.shape), np.zeros((6,) + p.shape)
+
+    def piece(ta, tb, ck, cg):
+        m = _std_moments_np(ta, tb, 7)
+        for n, he in enumerate(_HE):
+            for i in range(len(ck)):
+                acc = sum(c * m[i + j] for j, c in enumerate(he) if c != 0.0)
+                dk[n] += ck[i] * acc
+                dg[n] += cg[i] * acc
+
+    inf = np.full(p.shape, np.inf)
+    for lo, hi, gq, c in ((-inf, (-eps - p) / s, g2, p + eps), ((1.0 + eps - p) / s, inf, g3, p - 1.0 - eps)):
+        coef = [gq * (1.0 + c * c), 2.0 * gq * c * s, gq * s * s]      # g_q (1 + (x - x_q)^2) in tau = (x - p)/s
+        piece(lo, hi, coef, coef)
+    zero = np.zeros(p.shape)
+    piece((eps - p) / s, (1.0 - eps - p) / s, [f1 + g1 + zero], [g1 + zero])
+    if eps > 0.0:
+        from .huxley import rate_f, rate_g
+        t, wt = np.polynomial.legendre.leggauss(int(ngl))
+        for centre in (0.0, 1.0):
+            for x, w in zip(centre + eps * t, eps * wt):
+                gx = rate_g(x, g1, g2, g3, eps)
+                kx = rate_f(x, f1, eps) + gx
+                tau = (x - p) / s
+                dens = w * _INV_SQRT2PI * np.exp(-0.5 * tau * tau) / s
+                he0, he1 = dens, tau * dens                  # He_n(tau) dens by He_(n+1) = tau He_n - n He_(n-1)
+                for n in range(6):
+                    dk[n] += kx * he0
+                    dg[n] += gx * he0
+                    he0, he1 = he1, tau * he1 - (n + 1) * he0
+    return dk, dg
+
+
+# the loss table (docs/model.md §11.3 (8)): rows at v = ln sigma^2 = v_lo + j dv, each row's p nodes spaced sigma_j/R
+LT_P_LO, LT_P_HI = -0.6, 2.2      # h, table domain in p (outside: the exact losses)
+LT_S_LO, LT_S_HI = 0.09, 0.85     # h, table domain in sigma
+LT_DV = 0.025                     # row spacing in ln sigma^2
+LT_R = 24                         # p nodes per sigma
+LT_NODE = 16                      # per node: T (4), dT/dp (4), dT/dv (4), d2T/dp dv (4)
+LT_HEAD = 7                       # [p_lo, p_hi, v_lo, v_hi, 1/dv, dv, rows], then 4 per row: [node offset, h, 1/h, n]
+LT_P_LO_I, LT_P_HI_I, LT_V_LO_I, LT_V_HI_I, LT_INV_DV_I, LT_DV_I, LT_NV_I = range(LT_HEAD)
+
+
+@functools.lru_cache(maxsize=8)
+def loss_table(f1, g1, g2, g3, eps, p_lo=LT_P_LO, p_hi=LT_P_HI, s_lo=LT_S_LO, s_hi=LT_S_HI, dv=LT_DV, r=LT_R):
+    """The tabulated losses T = (E0, C1, D2, Eg) of the Gaussian closure on (p, ln sigma^2), one flat array (§11.3 (8)).
+
+    E0 = E[k], C1 = E[(x - p) k], D2 = E[((x - p)^2 - sigma^2) k] / sigma^2, Eg = E[g] [s^-1, h/s, s^-1, s^-1], with
+    their exact derivatives in p and v = ln sigma^2 from `hermite_moments`, for `table_losses` (bicubic Hermite).
+    Read-only (cached per rate set).
+    """
+    nv = int(math.ceil((2.0 * math.log(s_hi) - 2.0 * math.log(s_lo)) / dv)) + 1
+    v_lo = 2.0 * math.log(s_lo)
+    head = [p_lo, p_hi, v_lo, v_lo + (nv - 1) * dv, 1.0 / dv, dv, nv]
+    rows, ps, vs = [], [], []
+    off = LT_HEAD + 4 * nv
+    for j in range(nv):
+        v = v_lo + j * dv
+        h = math.exp(0.5 * v) / r
+        n = int(math.ceil((p_hi - p_lo) / h)) + 1
+        rows += [off, h, 1.0 / h, n]
+        ps.append(p_lo + h * np.arange(n))
+        vs.append(np.full(n, v))
+        off += LT_NODE * n
+    p, v = np.concatenate(ps), np.concatenate(vs)
+    s = np.exp(0.5 * v)
+    dk, dg = hermite_moments(p, s, f1, g1, g2, g3, eps)
+    nodes = np.stack([
+        dk[0], s * dk[1], dk[2], dg[0],                                                   # T
+        dk[1] / s, dk[2], dk[3] / s, dg[1] / s,                                           # dT/dp
+        0.5 * dk[2], s * (dk[1] + 0.5 * dk[3]), dk[2] + 0.5 * dk[4], 0.5 * dg[2],         # dT/dv
+        0.5 * dk[3] / s, dk[2] + 0.5 * dk[4], (dk[3] + 0.5 * dk[5]) / s, 0.5 * dg[3] / s,  # d2T/dp dv
+    ], axis=1)
+    out = np.concatenate([np.array(head + rows, float), nodes.ravel()])
+    out.setflags(write=False)
     return out
 
 
@@ -444,6 +556,99 @@ def shape_rates(lq0, p, lvar, a, s0, s1, s2, f1, g1, g2, g3, eps, tab, nq):
     return dl0, dp, dlv, k1, q0 * eg, q0
 
 
+@numba.njit(cache=True, inline="always", **NO_REFCOUNT)
+def _dot4(b1, x1, b2, x2, b3, x3, b4, x4):
+    """b1 x1 + b2 x2 + b3 x3 + b4 x4 by three FMAs (the same rounding whatever the caller's fastmath flags)."""
+    return _fma(b1, x1, _fma(b2, x2, _fma(b3, x3, b4 * x4)))
+
+
+@numba.njit(cache=True, inline="always", **NO_REFCOUNT)
+def _table_row(lt, j, p):
+    """Row j of the loss table at p: T_o and dT_o/dv (o = 0..3) by cubic Hermite interpolation in p (§11.3 (8)).
+
+    Unsigned indices (no negative-index wraparound code: j >= 0 and the cell index >= 0 inside the table domain).
+    """
+    base = np.uint64(LT_HEAD + 4 * j)
+    h = lt[base + np.uint64(1)]
+    sp = (p - lt[np.uint64(LT_P_LO_I)]) * lt[base + np.uint64(2)]
+    i = min(int(sp), int(lt[base + np.uint64(3)]) - 2)
+    t = sp - i
+    t2 = t * t
+    b1 = t2 * (2.0 * t - 3.0) + 1.0                  # Hermite basis h00, h h10, h01, h h11
+    b3 = 1.0 - b1
+    b2 = h * (t * (t2 - 2.0 * t) + t)
+    b4 = h * (t2 * (t - 1.0))
+    k = np.uint64(int(lt[base]) + LT_NODE * i)
+    n = k + np.uint64(LT_NODE)
+    out = (_dot4(b1, lt[k], b2, lt[k + np.uint64(4)], b3, lt[n], b4, lt[n + np.uint64(4)]),
+           _dot4(b1, lt[k + np.uint64(1)], b2, lt[k + np.uint64(5)], b3, lt[n + np.uint64(1)], b4, lt[n + np.uint64(5)]),
+           _dot4(b1, lt[k + np.uint64(2)], b2, lt[k + np.uint64(6)], b3, lt[n + np.uint64(2)], b4, lt[n + np.uint64(6)]),
+           _dot4(b1, lt[k + np.uint64(3)], b2, lt[k + np.uint64(7)], b3, lt[n + np.uint64(3)], b4, lt[n + np.uint64(7)]),
+           _dot4(b1, lt[k + np.uint64(8)], b2, lt[k + np.uint64(12)], b3, lt[n + np.uint64(8)], b4, lt[n + np.uint64(12)]),
+           _dot4(b1, lt[k + np.uint64(9)], b2, lt[k + np.uint64(13)], b3, lt[n + np.uint64(9)], b4, lt[n + np.uint64(13)]),
+           _dot4(b1, lt[k + np.uint64(10)], b2, lt[k + np.uint64(14)], b3, lt[n + np.uint64(10)], b4, lt[n + np.uint64(14)]),
+           _dot4(b1, lt[k + np.uint64(11)], b2, lt[k + np.uint64(15)], b3, lt[n + np.uint64(11)], b4, lt[n + np.uint64(15)]))
+    return out
+
+
+@numba.njit(cache=True, inline="always", **NO_REFCOUNT)
+def _table_losses(lt, p, v):
+    """The body of `table_losses` (inlined into `shape_rates_table`)."""
+    sv = (v - lt[np.uint64(LT_V_LO_I)]) * lt[np.uint64(LT_INV_DV_I)]
+    j = min(int(sv), int(lt[np.uint64(LT_NV_I)]) - 2)
+    t = sv - j
+    dv = lt[np.uint64(LT_DV_I)]
+    a0, a1, a2, a3, da0, da1, da2, da3 = _table_row(lt, j, p)
+    c0, c1, c2, c3, dc0, dc1, dc2, dc3 = _table_row(lt, j + 1, p)
+    t2 = t * t
+    b1 = t2 * (2.0 * t - 3.0) + 1.0
+    b3 = 1.0 - b1
+    b2 = dv * (t * (t2 - 2.0 * t) + t)
+    b4 = dv * (t2 * (t - 1.0))
+    return (_dot4(b1, a0, b2, da0, b3, c0, b4, dc0), _dot4(b1, a1, b2, da1, b3, c1, b4, dc1),
+            _dot4(b1, a2, b2, da2, b3, c2, b4, dc2), _dot4(b1, a3, b2, da3, b3, c3, b4, dc3))
+
+
+@numba.njit(cache=True, **NO_REFCOUNT)
+def table_losses(lt, p, v):
+    """(E0, C1, D2, Eg) of the Gaussian closure at p [h], v = ln sigma^2 inside the table domain (`loss_table`, §11.3 (8)).
+
+    Row-wise bicubic Hermite: cubic in p on the two rows around v (each row its own spacing sigma_j/R), then cubic in
+    v from the rows' values and v-derivatives; C1 everywhere. The weighted sums by FMA (`_dot4`).
+    """
+    return _table_losses(lt, p, v)
+
+
+@numba.njit(cache=True, inline="always", **NO_REFCOUNT)
+def shape_rates_table(lq0, p, lvar, a, s0, s1, s2, f1, g1, g2, g3, eps, tab, nq, lt):
+    """`shape_rates` with the losses from the table `lt` inside its domain, exact outside (docs/model.md §11.3 (8)).
+
+    Same returns as `shape_rates`. Inside the table domain (LT_P_LO..LT_P_HI, LT_S_LO..LT_S_HI, within the clamps)
+    the losses are `table_losses` (interpolation error < 3e-11 of E0, docs); elsewhere `loss_moments`.
+    """
+    lq = min(max(lq0, -300.0), 300.0)
+    q0 = fast_exp(lq)
+    r = a / q0
+    lv = min(max(lvar, -30.0), 30.0)
+    var = fast_exp(lv)
+    p = min(max(p, -1e3), 1e3)
+    if lt[LT_P_LO_I] <= p <= lt[LT_P_HI_I] and lt[LT_V_LO_I] <= lv <= lt[LT_V_HI_I]:
+        e0, c1, d2, eg = _table_losses(lt, p, lv)
+        c2 = var * d2
+    else:
+        pe = min(max(p, P_MIN), P_MAX)
+        ve = min(max(var, S2_MIN), S2_MAX)
+        e0, e1, e2, eg = loss_moments(1.0, pe, ve, f1, g1, g2, g3, eps, tab, nq)
+        c1 = e1 - pe * e0                         # so that c1 + p e0 = e1 + (p - pe) e0, as in shape_rates
+        c2 = e2 - 2.0 * pe * e1 + (pe * pe - ve) * e0
+    src2 = s2 - 2.0 * p * s1 + (p * p - var) * s0
+    dl0 = r * s0 - e0
+    dp = r * (s1 - p * s0) - c1
+    dlv = (r * src2 - c2) / var
+    k1 = a * s1 - q0 * (c1 + p * e0)
+    return dl0, dp, dlv, k1, q0 * eg, q0
+
+
 def shape_from_moments(q):
     """z = (ln Q0, p, ln sigma^2) from Q = (Q0, Q1, Q2) (Q0 > 0, positive variance)."""
     p = q[1] / q[0]
@@ -463,16 +668,18 @@ def moments_from_shape(z):
 class DMRates:
     """Rates, source constants and the blend table of one DM model (setup-time helper, not used in kernels)."""
 
-    def __init__(self, f1=943.0, g1=0.0, g2=3023.0, g3=1382.0, eps=0.05, sf=130.0, nq=6):
+    def __init__(self, f1=943.0, g1=0.0, g2=3023.0, g3=1382.0, eps=0.05, sf=130.0, nq=6, table=False):
         self.f1, self.g1, self.g2, self.g3, self.eps, self.sf, self.nq = (
             float(f1), float(g1), float(g2), float(g3), float(eps), float(sf), int(nq))
         self.tab = blend_table(self.f1, self.g1, self.g2, self.g3, self.eps, self.nq)
         self.s = source_moments(self.f1, self.eps)
+        # table=True: shape_rates (so the steady states) use the kernel's tabulated losses (docs/model.md §11.3 (8))
+        self.lt = loss_table(self.f1, self.g1, self.g2, self.g3, self.eps) if table else None
 
     @classmethod
-    def from_config(cls, hc):
+    def from_config(cls, hc, table=False):
         """From a HuxleyConfig (the [huxley] section)."""
-        return cls(hc.f1, hc.g1, hc.g2, hc.g3, hc.eps, hc.sf, hc.dm_quadrature)
+        return cls(hc.f1, hc.g1, hc.g2, hc.g3, hc.eps, hc.sf, hc.dm_quadrature, table)
 
     def rates(self, q, a, u):
         """dQ/dt [h^l/s] (array of 3) of the moments Q at a and u [h/s] (the moment equations as written)."""
@@ -483,8 +690,12 @@ class DMRates:
 
     def shape_rates(self, z, a, u):
         """dz/dt of the shape state z = (ln Q0, p, ln sigma^2) at a and u [h/s] (what the kernel integrates)."""
-        dl0, dp, dlv, _, _, _ = shape_rates(float(z[0]), float(z[1]), float(z[2]), float(a), self.s[0], self.s[1],
-                                            self.s[2], self.f1, self.g1, self.g2, self.g3, self.eps, self.tab, self.nq)
+        args = (float(z[0]), float(z[1]), float(z[2]), float(a), self.s[0], self.s[1], self.s[2], self.f1, self.g1,
+                self.g2, self.g3, self.eps, self.tab, self.nq)
+        if self.lt is None:
+            dl0, dp, dlv, _, _, _ = shape_rates(*args)
+        else:
+            dl0, dp, dlv, _, _, _ = shape_rates_table(*args, self.lt)
         return np.array([dl0, dp + u, dlv])
 
 

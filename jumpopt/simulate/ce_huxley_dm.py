@@ -9,7 +9,9 @@ lengthening) the moment equations are
 
 integrated in the scale-free shape variables z = (ln Q0, p = Q1/Q0, ln sigma^2), an exact change of variables
 (moments.shape_rates) that keeps Q0 > 0 and sigma^2 > 0 and lets the error control see the shape of a small
-population. Per muscle the y block is [lce (m), ln Q0, p (h), ln sigma^2, integral of the detachment rate].
+population. The losses come from the tabulated closure inside its domain (moments.shape_rates_table, the table
+appended to cp; docs/model.md §11.3 (8)), exact outside.
+Per muscle the y block is [lce (m), ln Q0, p (h), ln sigma^2, integral of the detachment rate].
 
 F_CE = k_f Q1 with k_f = Fmax / Q1_iso, Q1_iso the DM's own isometric steady state at a = 1 (not the true
 f/(f+g) block), so F_CE = q f_L Fmax exactly at rest. The CE velocity follows from the A.6 constraint with
@@ -35,12 +37,13 @@ from ..model import (
     params as P,
 )
 from ..model.hill import force_length
-from ..model.moments import DMRates, moments_from_shape, shape_rates, steady_shape, true_iso_moments
+from ..model.moments import DMRates, moments_from_shape, shape_rates_table, steady_shape, true_iso_moments
 from .body import compose_jump, mtc_springs
 from .layout import ADVANCE_SIG, N_SHARED, NO_REFCOUNT, RHS_SIG, W_EXTRA, W_FCE, W_FPE, W_FSE, W_LCEREL, W_VCEREL, Y_WORK
 from .registry import CESetup
 
-# cp layout: rates, source moments, quadrature size, per-muscle blocks, then the blend table (6 nq values)
+# cp layout: rates, source moments, quadrature size, per-muscle blocks, the blend table (6 nq values), then the
+# loss table (moments.loss_table)
 CP_F1, CP_G1, CP_G2, CP_G3, CP_EPS, CP_SF, CP_S0, CP_S1, CP_S2, CP_NQ, CP_BETA = range(11)
 CP_MUS, MB = 11, 3
 M_YOFF, M_KF, M_ISO = range(MB)
@@ -51,19 +54,20 @@ NB = 5
 W_DETACH, W_BALANCE = W_EXTRA, W_EXTRA + 6
 
 
-@njit(cache=True, **NO_REFCOUNT)
+@njit(cache=True, inline="always")
 def muscle_lcerel(m, y, z, mp, cp):
     """lcerel of muscle m (from its lce state)."""
     return y[int(cp[CP_MUS + MB * m + M_YOFF]) + B_LCE] / mp[m, P.MP_LCEOPT]
 
 
-@njit(cache=True, **NO_REFCOUNT)
+@njit(cache=True, inline="always")
 def muscle_rhs(m, t, y, z, lmtc, vmtc, q, mp, cp, ip, dy, w):
     """Muscle m at MTC length lmtc (m), velocity vmtc (m/s), active state q: its DM rates into dy; returns F_SE (N)."""
     f1, g1, g2, g3, eps, sf = cp[CP_F1], cp[CP_G1], cp[CP_G2], cp[CP_G3], cp[CP_EPS], cp[CP_SF]
     s0, s1, s2 = cp[CP_S0], cp[CP_S1], cp[CP_S2]
     nq = int(cp[CP_NQ])
     tab = cp[CP_TAB:CP_TAB + 6 * nq]
+    lt = cp[CP_TAB + 6 * nq:]
     base = CP_MUS + MB * m
     off, kf = int(cp[base + M_YOFF]), cp[base + M_KF]
     lce_opt = mp[m, P.MP_LCEOPT]
@@ -71,7 +75,7 @@ def muscle_rhs(m, t, y, z, lmtc, vmtc, q, mp, cp, ip, dy, w):
     lcerel = lce / lce_opt
     lq0, p, lvar = y[off + B_LQ0], y[off + B_P], y[off + B_LVAR]
     a = q * force_length(lcerel, mp[m, P.MP_WIDTH], ip[P.IP_FL], mp[m, P.MP_FL_FLOOR])
-    dlq0, dp, dlvar, k1, detach, q0 = shape_rates(lq0, p, lvar, a, s0, s1, s2, f1, g1, g2, g3, eps, tab, nq)
+    dlq0, dp, dlvar, k1, detach, q0 = shape_rates_table(lq0, p, lvar, a, s0, s1, s2, f1, g1, g2, g3, eps, tab, nq, lt)
     fce = kf * q0 * p
     fse, kse, fpe, kpe = mtc_springs(lmtc, lce, mp, ip, m)
     den = kf * (sf / lce_opt) * q0 + kse + kpe
@@ -114,16 +118,17 @@ def setup(config, arrays, init):
     """
     hc = config.huxley
     mp, ip = arrays.mp, arrays.ip
-    dm = DMRates.from_config(hc)
-    z_iso = steady_shape(0.0, dm)                       # the DM isometric state at a = 1
+    dm = DMRates.from_config(hc, table=True)            # the kernel's tabulated losses (docs/model.md §11.3 (8))
+    z_iso = steady_shape(0.0, dm)                       # the DM isometric state at a = 1, of those losses
     q_iso = moments_from_shape(z_iso)
     iso_true = true_iso_moments(dm.f1, dm.g1, dm.g2, dm.g3, dm.eps)[1]
-    cp = np.zeros(CP_TAB + dm.tab.size)
+    cp = np.zeros(CP_TAB + dm.tab.size + dm.lt.size)
     cp[[CP_F1, CP_G1, CP_G2, CP_G3, CP_EPS, CP_SF]] = dm.f1, dm.g1, dm.g2, dm.g3, dm.eps, dm.sf
     cp[[CP_S0, CP_S1, CP_S2]] = dm.s
     cp[CP_NQ] = dm.nq
     cp[CP_BETA] = hc.dm_balance_rate
-    cp[CP_TAB:] = dm.tab
+    cp[CP_TAB:CP_TAB + dm.tab.size] = dm.tab
+    cp[CP_TAB + dm.tab.size:] = dm.lt
     blocks = []
     for m in range(6):
         lcerel0 = float(init.lcerel[m])
