@@ -41,7 +41,7 @@ def unpack(fcp):
     ip = np.empty(P.NIP, dtype=np.int64)
     for i in range(P.NIP):
         ip[i] = int(fcp[b + i])
-    return int(fcp[FH_M]), mp, ip, fcp[b + P.NIP:].copy()
+    return int(fcp[FH_M]), mp, ip, fcp[b + P.NIP:]          # a view: the rhs only reads cp (huxley-dm: 6.9 MB)
 
 
 @njit(cache=True)

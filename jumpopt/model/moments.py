@@ -60,6 +60,7 @@ import numba
 import numpy as np
 from llvmlite import ir
 from numba import types
+from numba.core import cgutils
 from numba.extending import intrinsic
 
 from . import numba_cache  # noqa: F401  (before any cached @njit; docs/model.md §8)
@@ -556,6 +557,40 @@ def shape_rates(lq0, p, lvar, a, s0, s1, s2, f1, g1, g2, g3, eps, tab, nq):
     return dl0, dp, dlv, k1, q0 * eg, q0
 
 
+@intrinsic
+def _hermite4(typingctx, arr, k, n, b1, b2, b3, b4):
+    """(b1 arr[k+o] + b2 arr[k+4+o] + b3 arr[n+o] + b4 arr[n+4+o], o = 0..3) as `_dot4` does it, on <4 x double>.
+
+    The four outputs of a table node are contiguous: one vector load per value kind, three vector FMAs (the same
+    operations and rounding as four `_dot4` calls). k, n: unsigned offsets; no bounds check (the caller's indices
+    lie inside the table).
+    """
+    sig = types.UniTuple(types.float64, 4)(arr, k, n, b1, b2, b3, b4)
+
+    def codegen(context, builder, signature, args):
+        ary = context.make_array(signature.args[0])(context, builder, args[0])
+        vt = ir.VectorType(ir.DoubleType(), 4)
+        i32 = ir.IntType(32)
+
+        def load(off, extra):
+            ptr = builder.gep(ary.data, [builder.add(off, ir.Constant(off.type, extra))])
+            return builder.load(builder.bitcast(ptr, vt.as_pointer()), align=8)
+
+        def splat(x):
+            v = builder.insert_element(ir.Constant(vt, ir.Undefined), x, ir.Constant(i32, 0))
+            return builder.shuffle_vector(v, ir.Constant(vt, ir.Undefined), ir.Constant(ir.VectorType(i32, 4), [0] * 4))
+
+        fma = cgutils.get_or_insert_function(builder.module, ir.FunctionType(vt, [vt, vt, vt]), "llvm.fma.v4f64")
+        kk, nn = args[1], args[2]
+        acc = builder.fmul(splat(args[6]), load(nn, 4))
+        acc = builder.call(fma, [splat(args[5]), load(nn, 0), acc])
+        acc = builder.call(fma, [splat(args[4]), load(kk, 4), acc])
+        acc = builder.call(fma, [splat(args[3]), load(kk, 0), acc])
+        vals = [builder.extract_element(acc, ir.Constant(i32, o)) for o in range(4)]
+        return context.make_tuple(builder, signature.return_type, vals)
+    return sig, codegen
+
+
 @numba.njit(cache=True, inline="always", **NO_REFCOUNT)
 def _dot4(b1, x1, b2, x2, b3, x3, b4, x4):
     """b1 x1 + b2 x2 + b3 x3 + b4 x4 by three FMAs (the same rounding whatever the caller's fastmath flags)."""
@@ -580,14 +615,9 @@ def _table_row(lt, j, p):
     b4 = h * (t2 * (t - 1.0))
     k = np.uint64(int(lt[base]) + LT_NODE * i)
     n = k + np.uint64(LT_NODE)
-    out = (_dot4(b1, lt[k], b2, lt[k + np.uint64(4)], b3, lt[n], b4, lt[n + np.uint64(4)]),
-           _dot4(b1, lt[k + np.uint64(1)], b2, lt[k + np.uint64(5)], b3, lt[n + np.uint64(1)], b4, lt[n + np.uint64(5)]),
-           _dot4(b1, lt[k + np.uint64(2)], b2, lt[k + np.uint64(6)], b3, lt[n + np.uint64(2)], b4, lt[n + np.uint64(6)]),
-           _dot4(b1, lt[k + np.uint64(3)], b2, lt[k + np.uint64(7)], b3, lt[n + np.uint64(3)], b4, lt[n + np.uint64(7)]),
-           _dot4(b1, lt[k + np.uint64(8)], b2, lt[k + np.uint64(12)], b3, lt[n + np.uint64(8)], b4, lt[n + np.uint64(12)]),
-           _dot4(b1, lt[k + np.uint64(9)], b2, lt[k + np.uint64(13)], b3, lt[n + np.uint64(9)], b4, lt[n + np.uint64(13)]),
-           _dot4(b1, lt[k + np.uint64(10)], b2, lt[k + np.uint64(14)], b3, lt[n + np.uint64(10)], b4, lt[n + np.uint64(14)]),
-           _dot4(b1, lt[k + np.uint64(11)], b2, lt[k + np.uint64(15)], b3, lt[n + np.uint64(11)], b4, lt[n + np.uint64(15)]))
+    f0, f1, f2, f3 = _hermite4(lt, k, n, b1, b2, b3, b4)
+    d0, d1, d2, d3 = _hermite4(lt, k + np.uint64(8), n + np.uint64(8), b1, b2, b3, b4)
+    out = (f0, f1, f2, f3, d0, d1, d2, d3)
     return out
 
 
@@ -624,7 +654,8 @@ def shape_rates_table(lq0, p, lvar, a, s0, s1, s2, f1, g1, g2, g3, eps, tab, nq,
     """`shape_rates` with the losses from the table `lt` inside its domain, exact outside (docs/model.md §11.3 (8)).
 
     Same returns as `shape_rates`. Inside the table domain (LT_P_LO..LT_P_HI, LT_S_LO..LT_S_HI, within the clamps)
-    the losses are `table_losses` (interpolation error < 3e-11 of E0, docs); elsewhere `loss_moments`.
+    the losses are `table_losses` (interpolation error < 1e-8 of E0, < 1e-4 s^-1 in all four); elsewhere
+    `loss_moments`.
     """
     lq = min(max(lq0, -300.0), 300.0)
     q0 = fast_exp(lq)
@@ -688,11 +719,14 @@ class DMRates:
                    self.tab, self.nq, out)
         return out
 
-    def shape_rates(self, z, a, u):
-        """dz/dt of the shape state z = (ln Q0, p, ln sigma^2) at a and u [h/s] (what the kernel integrates)."""
+    def shape_rates(self, z, a, u, exact=False):
+        """dz/dt of the shape state z = (ln Q0, p, ln sigma^2) at a and u [h/s] (what the kernel integrates).
+
+        exact=True: the exact losses even when the table is on (the smooth rates for the transient of steady_shape).
+        """
         args = (float(z[0]), float(z[1]), float(z[2]), float(a), self.s[0], self.s[1], self.s[2], self.f1, self.g1,
                 self.g2, self.g3, self.eps, self.tab, self.nq)
-        if self.lt is None:
+        if self.lt is None or exact:
             dl0, dp, dlv, _, _, _ = shape_rates(*args)
         else:
             dl0, dp, dlv, _, _, _ = shape_rates_table(*args, self.lt)
@@ -716,15 +750,16 @@ def steady_shape(u, dm: DMRates, guess=None):
     """The DM steady state z = (ln Q0, p, ln sigma^2) at constant u [h/s] and a = 1 (docs/model.md §11.3).
 
     The shape ODE is integrated from `guess` (default: the true isometric block) with scipy's Radau for 50 ms
-    (> 40 of its slowest time constants) and Newton-polished; raises RuntimeError unless |dz/dt| < 1e-10 s^-1 h.
+    (> 40 of its slowest time constants; exact losses) and Newton-polished on dm's rates (the table's if on);
+    raises RuntimeError unless |dz/dt| < 1e-10 s^-1 h.
     """
     from scipy.integrate import solve_ivp
 
     if guess is None:
         guess = shape_from_moments(true_iso_moments(dm.f1, dm.g1, dm.g2, dm.g3, dm.eps))
-    sol = solve_ivp(lambda t, y: dm.shape_rates(y, 1.0, u), (0.0, 0.05), np.asarray(guess, float), method="Radau",
-                    rtol=1e-10, atol=1e-13)
-    z = _polish(u, dm, sol.y[:, -1])
+    sol = solve_ivp(lambda t, y: dm.shape_rates(y, 1.0, u, exact=True), (0.0, 0.05), np.asarray(guess, float),
+                    method="Radau", rtol=1e-10, atol=1e-13)
+    z = _polish(u, dm, sol.y[:, -1])           # with the table (if on): its fixed point is within ~1e-8 of the exact
     res = np.abs(dm.shape_rates(z, 1.0, u)).max()
     if not (np.all(np.isfinite(z)) and res < 1e-10):
         raise RuntimeError(f"no DM steady state at u = {u} h/s (residual {res:.3g})")

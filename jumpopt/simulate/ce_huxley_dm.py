@@ -45,8 +45,10 @@ from .registry import CESetup
 # cp layout: rates, source moments, quadrature size, per-muscle blocks, the blend table (6 nq values), then the
 # loss table (moments.loss_table)
 CP_F1, CP_G1, CP_G2, CP_G3, CP_EPS, CP_SF, CP_S0, CP_S1, CP_S2, CP_NQ, CP_BETA = range(11)
-CP_MUS, MB = 11, 3
-M_YOFF, M_KF, M_ISO = range(MB)
+CP_MUS, MB = 11, 7
+# per muscle: y offset, k_f, true Q1_iso, and the reciprocals the rhs multiplies by (1/lce_opt, sf/lce_opt,
+# k_f sf/lce_opt, 1/Q1_iso: no division per call)
+M_YOFF, M_KF, M_ISO, M_ILO, M_SFL, M_KFS, M_IISO = range(MB)
 CP_TAB = CP_MUS + MB * 6
 # per-muscle y block: lce (m), ln Q0, p (h), ln sigma^2 (sigma in h), integral of the detachment rate
 B_LCE, B_LQ0, B_P, B_LVAR, B_DETACH = range(5)
@@ -57,43 +59,44 @@ W_DETACH, W_BALANCE = W_EXTRA, W_EXTRA + 6
 @njit(cache=True, inline="always")
 def muscle_lcerel(m, y, z, mp, cp):
     """lcerel of muscle m (from its lce state)."""
-    return y[int(cp[CP_MUS + MB * m + M_YOFF]) + B_LCE] / mp[m, P.MP_LCEOPT]
+    base = CP_MUS + MB * m
+    return y[int(cp[base + M_YOFF]) + B_LCE] * cp[base + M_ILO]
 
 
 @njit(cache=True, inline="always")
 def muscle_rhs(m, t, y, z, lmtc, vmtc, q, mp, cp, ip, dy, w):
     """Muscle m at MTC length lmtc (m), velocity vmtc (m/s), active state q: its DM rates into dy; returns F_SE (N)."""
-    f1, g1, g2, g3, eps, sf = cp[CP_F1], cp[CP_G1], cp[CP_G2], cp[CP_G3], cp[CP_EPS], cp[CP_SF]
+    f1, g1, g2, g3, eps = cp[CP_F1], cp[CP_G1], cp[CP_G2], cp[CP_G3], cp[CP_EPS]
     s0, s1, s2 = cp[CP_S0], cp[CP_S1], cp[CP_S2]
     nq = int(cp[CP_NQ])
     tab = cp[CP_TAB:CP_TAB + 6 * nq]
     lt = cp[CP_TAB + 6 * nq:]
     base = CP_MUS + MB * m
     off, kf = int(cp[base + M_YOFF]), cp[base + M_KF]
-    lce_opt = mp[m, P.MP_LCEOPT]
     lce = y[off + B_LCE]
-    lcerel = lce / lce_opt
+    lcerel = lce * cp[base + M_ILO]
     lq0, p, lvar = y[off + B_LQ0], y[off + B_P], y[off + B_LVAR]
     a = q * force_length(lcerel, mp[m, P.MP_WIDTH], ip[P.IP_FL], mp[m, P.MP_FL_FLOOR])
     dlq0, dp, dlvar, k1, detach, q0 = shape_rates_table(lq0, p, lvar, a, s0, s1, s2, f1, g1, g2, g3, eps, tab, nq, lt)
     fce = kf * q0 * p
     fse, kse, fpe, kpe = mtc_springs(lmtc, lce, mp, ip, m)
-    den = kf * (sf / lce_opt) * q0 + kse + kpe
+    den = cp[base + M_KFS] * q0 + kse + kpe
     balance = fse - fce - fpe
     lcedot = (kse * vmtc - kf * k1 + cp[CP_BETA] * balance) / den if den > 0.0 else vmtc
-    u = sf * lcedot / lce_opt
+    u = cp[base + M_SFL] * lcedot
+    detach = detach * cp[base + M_IISO]
     dy[off + B_LCE] = lcedot
     dy[off + B_LQ0] = dlq0
     dy[off + B_P] = dp + u
     dy[off + B_LVAR] = dlvar
-    dy[off + B_DETACH] = detach / cp[base + M_ISO]
+    dy[off + B_DETACH] = detach
     dy[Y_WORK + m] = -fce * lcedot
     w[W_LCEREL + m] = lcerel
-    w[W_VCEREL + m] = lcedot / lce_opt
+    w[W_VCEREL + m] = lcedot * cp[base + M_ILO]
     w[W_FSE + m] = fse
     w[W_FCE + m] = fce
     w[W_FPE + m] = fpe
-    w[W_DETACH + m] = detach / cp[base + M_ISO]
+    w[W_DETACH + m] = detach
     w[W_BALANCE + m] = balance
     return fse
 
@@ -137,6 +140,11 @@ def setup(config, arrays, init):
         cp[base + M_YOFF] = N_SHARED + NB * m
         cp[base + M_KF] = mp[m, P.MP_FMAX] / q_iso[1]
         cp[base + M_ISO] = iso_true
+        lce_opt = mp[m, P.MP_LCEOPT]
+        cp[base + M_ILO] = 1.0 / lce_opt
+        cp[base + M_SFL] = dm.sf / lce_opt
+        cp[base + M_KFS] = cp[base + M_KF] * dm.sf / lce_opt
+        cp[base + M_IISO] = 1.0 / iso_true
         blocks.append([lcerel0 * mp[m, P.MP_LCEOPT], math.log(a0) + z_iso[0], z_iso[1], z_iso[2], 0.0])
     return CESetup(cp, np.array(blocks, float).ravel(), np.zeros(0),
                    extra_columns=(("detach", W_DETACH), ("balance", W_BALANCE)), max_step=stable_step(dm, q_iso))
