@@ -50,6 +50,7 @@ import numba
 import numpy as np
 
 from . import numba_cache  # noqa: F401  (before any cached @njit; docs/model.md §8)
+from .jit import NO_REFCOUNT
 
 __all__ = [
     "HuxleyRates",
@@ -148,7 +149,7 @@ def rates(x, f1, g1, g2, g3, eps):
     return rate_f(x, f1, eps), rate_g(x, g1, g2, g3, eps)
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def rates_fused(x, f1, g1, g2, g3, eps):
     """(f(x), g(x)) [s^-1] as :func:`rates` with one cosine per blend (A.3): on [-eps, eps] the g blend's cosine
     is minus the f blend's, on [1 - eps, 1 + eps] they are the same; equal to :func:`rates` to rounding."""

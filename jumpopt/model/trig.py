@@ -25,7 +25,7 @@ C4, C5, C6 = -2.75573143513906633035e-07, 2.08757232129817482790e-09, -1.1359647
 X_MAX = 1e5                                 # beyond: libm (the two-part reduction loses bits)
 
 
-@numba.njit(cache=True, inline="always", **NO_REFCOUNT)
+@numba.njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def kernel_sin(r, t):
     """sin(r + t) for |r| <= pi/4, t the tail of r (fdlibm's k_sin form)."""
     z = r * r
@@ -34,7 +34,7 @@ def kernel_sin(r, t):
     return r - ((z * (0.5 * t - v * p) - t) - v * S1)
 
 
-@numba.njit(cache=True, inline="always", **NO_REFCOUNT)
+@numba.njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def kernel_cos(r, t):
     """cos(r + t) for |r| <= pi/4, t the tail of r (fdlibm's k_cos form)."""
     z = r * r
@@ -44,7 +44,7 @@ def kernel_cos(r, t):
     return w + (((1.0 - w) - hz) + (z * p - r * t))
 
 
-@numba.njit(cache=True, inline="always", **NO_REFCOUNT)
+@numba.njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def sincos(x):
     """(sin x, cos x) for x in rad, within 1 ulp (module docstring; docs/model.md §2)."""
     if not abs(x) < X_MAX:

@@ -64,7 +64,7 @@ def active_state(y, lcerel, mp, ip, w):
     return w[W_Q:W_Q + NM].copy()
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def active_state_into(y, lcerel, mp, ip, w, k0=0):
     """q per muscle from gamma into w (no allocation); lcerel of muscle m at lcerel[k0 + m]."""
     for m in range(NM):
@@ -76,7 +76,7 @@ def active_state_into(y, lcerel, mp, ip, w, k0=0):
             w[W_Q + m] = act.hatze_q(gamma, rho, mp[m, P.MP_Q0_HATZE], mp[m, P.MP_EXPHAT])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def activation_rates(y, stim, mp, ip, dy, w):
     """dgamma/dt per muscle into dy (Lemaire or Hatze form); STIM stored in w."""
     for m in range(NM):
@@ -99,7 +99,7 @@ WS_DY = WS_N_DY + 1
 N_WS = WS_DY + 2 * MAX_DY_RANGES
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def skeleton_rates(y, sp, ip, dy, w, ws):
     """dphi/dt, dphid/dt into dy from the SEE forces; moments, COM and toe reaction into w (docs/model.md §2, §3).
 
@@ -150,7 +150,7 @@ def skeleton_rates(y, sp, ip, dy, w, ws):
         w[W_LMTC + mu] = ws[WS_LMTC + mu]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def cholesky_solve4(ws, mm, lo, b, x):
     """Solve the 4x4 SPD system ws[mm] x = ws[b] into ws[x] (row-major blocks of flat ws; model.skeleton.solve_spd4)."""
     for j in range(4):
@@ -175,7 +175,7 @@ def cholesky_solve4(ws, mm, lo, b, x):
         ws[x + i] = s / ws[lo + 5 * i]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def mtc_kinematics_ws(y, mp, ws):
     """model.geometry.mtc_kinematics_into on the skeleton state y, into ws[WS_LMTC], ws[WS_VMTC], ws[WS_R] (same operations)."""
     for m in range(NM):

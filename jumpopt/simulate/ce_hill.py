@@ -21,13 +21,13 @@ N_STATES = 6            # lcerel per muscle
 N_Z = 0
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def muscle_lcerel(m, y, z, mp, cp):
     """lcerel of muscle m (its CE state)."""
     return y[Y_CE + m]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def muscle_rhs(m, t, y, z, lmtc, vmtc, q, mp, cp, ip, dy, w):
     """Muscle m at MTC length lmtc (m) and active state q: dlcerel/dt and CE work rate into dy, w; returns F_SE (N)."""
     lce_opt = mp[m, P.MP_LCEOPT]

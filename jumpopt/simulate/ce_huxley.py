@@ -82,7 +82,7 @@ def support_range(shift, x0_start, dx, eps, nbins):
     return lo, hi
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def bin_kinetics(n, x, a, f1, g1, g2, g3, eps):
     """model.huxley.bin_rate (dn/dt, g) in one chain of branches, inlined: the same operations bit for bit (A.2, A.3).
 
@@ -112,7 +112,7 @@ def bin_kinetics(n, x, a, f1, g1, g2, g3, eps):
     return a * f - (f + g) * n, g
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def evaluated_range(shift, x0s, dx, eps, nb, z_lo, z_hi):
     """Bins [lo, hi] an rhs call evaluates: the stored range (z_lo, z_hi) and the support at this shift, in the grid."""
     s_lo, s_hi = support_range(shift, x0s, dx, eps, nb)
@@ -174,7 +174,7 @@ def muscle_rhs(m, t, y, z, lmtc, vmtc, q, mp, cp, ip, dy, w):
     return fse
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def report_ranges(y, z, mp, cp, ws):
     """Where this call's derivative can be non-zero, for the integrator (body.WS_N_DY, docs/model.md §8, §11.1).
 

@@ -77,20 +77,20 @@ def block(m, wcap):
     return 1 + m * (NH + wcap)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def ce_force_coefficients(kf, sf, lce_opt, lce_init, m0, m1):
     """F_CE = A + B lce for moments M0 = sum n, M1 = sum xi n: A = k_f (M1 - sf lce_init M0/lce_opt), B = k_f sf M0/lce_opt."""
     B = kf * sf * m0 / lce_opt
     return kf * m1 - B * lce_init, B
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def muscle_lcerel(m, y, z, mp, cp):
     """lcerel of muscle m (its CE length at the step start, in z)."""
     return z[block(m, int(cp[CP_WCAP])) + H_LCE] / mp[m, P.MP_LCEOPT]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def muscle_rhs(m, t, y, z, lmtc, vmtc, q, mp, cp, ip, dy, w):
     """Muscle m within a step: moments linear from the step start, lce algebraic; CE work rate, w; returns F_SE (N)."""
     wcap = int(cp[CP_WCAP])
@@ -142,7 +142,7 @@ def support_indices(shift, dx, eps, kb):
     return int(math.floor((-eps - shift) / dx)) - kb, int(math.ceil((1.0 + eps - shift) / dx)) - kb
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def magnus_update(n, xa, xb, aa, ab, hs, f1, g1, g2, g3, eps):
     """One bin over one sub-step: the two-point Magnus update with Gauss points at xa, xb (h), sources aa, ab (D.3)."""
     fa, ga = rates_fused(xa, f1, g1, g2, g3, eps)
@@ -459,7 +459,7 @@ def muscle_advance(m, t0, t1, z, z_new, lmtc, q1, mp, cp, ip):
     return ST_OK
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def muscle_lmtc(y, mp, m):
     """MTC length of muscle m (m), docs/model.md §3: model.geometry.mtc_kinematics_into's sum, the same operations."""
     lmtc = 0.0
@@ -470,7 +470,7 @@ def muscle_lmtc(y, mp, m):
     return lmtc
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def muscle_q(y, lcerel, mp, ip, m):
     """Active state q of muscle m from gamma (body.active_state_into's formulas; Hatze needs lcerel), docs/model.md §5."""
     gamma = y[Y_GAMMA + m]

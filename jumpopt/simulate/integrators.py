@@ -147,33 +147,33 @@ def run_model(model):
 INTEGRATOR_SIG = types.int64(RHS_TYPE, ADVANCE_TYPE, MODEL, V, V, V, V, V, IV, M2, M2, V)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def call_rhs(rhs, model, t, y, z, stim, dy, w):
     """rhs(t, y, z, stim) of the run's model tuple (sp, mp, cp, ip, ws): derivative into dy, diagnostics into w."""
     rhs(t, y, z, stim, model[0], model[1], model[2], model[3], dy, w, model[4])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def call_advance(advance, model, t0, y0, t1, y1, z, z_new, stim):
     """The CE model's exact between-step update of z over the accepted step (t0, y0) -> (t1, y1)."""
     return advance(t0, y0, t1, y1, z, z_new, stim, model[0], model[1], model[2], model[3])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def stims_stage(t, t_switch, stim0, out):
     """STIM at stage time t: 1 where t > T, else stim0 (docs/model.md §6)."""
     for m in range(t_switch.size):
         out[m] = 1.0 if t > t_switch[m] else stim0[m]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def stims_from_step_start(t0, t_switch, stim0, out):
     """STIM for every stage of a step starting at t0: switched where t0 >= T (right-hand limit)."""
     for m in range(t_switch.size):
         out[m] = 1.0 if t0 >= t_switch[m] else stim0[m]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def copy_into(dst, src):
     """dst[:] = src, element by element (a slice assignment would need the reference-counting runtime)."""
     for i in range(dst.size):
@@ -203,7 +203,7 @@ def all_finite_ranges(v, rng, nr):
     return s == 0.0
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def all_finite(v):
     """True when every entry is finite."""
     for x in v:
@@ -212,7 +212,7 @@ def all_finite(v):
     return True
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def guard_margin(w, lo, hi):
     """Smallest distance of any lcerel inside (lo, hi); negative when a guard is crossed."""
     g = np.inf
@@ -222,7 +222,7 @@ def guard_margin(w, lo, hi):
     return g
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def record_row(rec, k, t, y, w):
     """Store t, the shared states and w in row k of the trajectory buffer."""
     rec[k, 0] = t
@@ -232,7 +232,7 @@ def record_row(rec, k, t, y, w):
         rec[k, 1 + N_SHARED + i] = w[i]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def track_motion(t0, v0, t1, v1, thr, t_motion):
     """Onset of upward COM motion: the last upward crossing of vy = thr (linear in the step), -1 after a fall below."""
     if v1 <= thr:
@@ -242,7 +242,7 @@ def track_motion(t0, v0, t1, v1, thr, t_motion):
     return t_motion
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def grid_time(n, inv_dt, dt):
     """Time of uniform grid point n: n/N when N = 1/dt is an integer (exact decimals), else n dt."""
     return n / inv_dt if inv_dt > 0.0 else n * dt
@@ -250,7 +250,7 @@ def grid_time(n, inv_dt, dt):
 
 # -- Heun's index ranges: where the rhs calls reported a possibly non-zero derivative (module docstring) -----------
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def ranges_start(ws, ny, rng, acc):
     """Both range sets from the first rhs call's report; returns their count (1, [0, ny), when the CE reports none)."""
     nr = int(ws[WS_N_DY])
@@ -263,7 +263,7 @@ def ranges_start(ws, ny, rng, acc):
     return nr
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def ranges_widen(ws, rng, acc, nr):
     """Widen both range sets to cover the last rhs call's report (range j: the hull of every call's range j)."""
     for j in range(nr):
@@ -274,7 +274,7 @@ def ranges_widen(ws, rng, acc, nr):
         acc[j, 1] = max(acc[j, 1], b)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def ranges_next(ws, rng, acc, nr):
     """At an accepted step's end: the next step updates what this step's calls reported; accumulate from the last."""
     for j in range(nr):
@@ -282,7 +282,7 @@ def ranges_next(ws, rng, acc, nr):
         acc[j, 0], acc[j, 1] = int(ws[WS_DY + 2 * j]), int(ws[WS_DY + 2 * j + 1])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def euler_stage(y1, y, h, k1, rng, nr, ranged):
     """y1 = y + h k1 inside the ranges (over every state without them)."""
     if ranged:
@@ -294,7 +294,7 @@ def euler_stage(y1, y, h, k1, rng, nr, ranged):
             y1[i] = y[i] + h * k1[i]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def heun_stage(y1, y, h, k1, k2, rng, nr, ranged):
     """y1 = y + h/2 (k1 + k2) inside the ranges (over every state without them)."""
     if ranged:
@@ -306,7 +306,7 @@ def heun_stage(y1, y, h, k1, k2, rng, nr, ranged):
             y1[i] = y[i] + 0.5 * h * (k1[i] + k2[i])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def interpolate_stage(y1, y, frac, rng, nr, ranged):
     """y1 = y + frac (y1 - y) inside the ranges (over every state without them)."""
     if ranged:
@@ -350,7 +350,7 @@ def take_snapshot(snap, k, t, y, iopts):
         snap[k, 1 + j] = y[iopts[N_IOPTS + j]]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def run_snapshot(snap, t, y, iopts, n_steps, cnt):
     """A snapshot row every snap_every accepted steps (while there is room)."""
     every = iopts[IO_SNAP_EVERY]
@@ -359,7 +359,7 @@ def run_snapshot(snap, t, y, iopts, n_steps, cnt):
         cnt[C_SNAP] += 1
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def run_commit(advance, model, t0, y0, t1, y1, z, z_new, stim, w0, w1, opts, cnt, clk):
     """Commit an accepted step: the CE's exact update of z (into z_new), motion onset and COM height.
 
@@ -375,7 +375,7 @@ def run_commit(advance, model, t0, y0, t1, y1, z, z_new, stim, w0, w1, opts, cnt
     return True
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def run_stop(status, t_stop, cnt, clk):
     """End the integration with a status at t_stop."""
     cnt[C_STATUS] = status
@@ -547,7 +547,7 @@ def dense_coefficients(y0, y1, h, k1, k3, k4, k5, k6, k7, cont):
         cont[4, i] = h * (D1 * k1[i] + D3 * k3[i] + D4 * k4[i] + D5 * k5[i] + D6 * k6[i] + D7 * k7[i])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def dense_eval(cont, theta, out):
     """State at fraction theta of the step from the dense-output rows."""
     s = 1.0 - theta
@@ -555,21 +555,21 @@ def dense_eval(cont, theta, out):
         out[i] = cont[0, i] + theta * (cont[1, i] + s * (cont[2, i] + theta * (cont[3, i] + s * cont[4, i])))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def event_value(kind, rhs, model, t, y, z, stim, dy, w, opts):
     """Event function at (t, y): F_y for take-off, the lcerel guard margin for guards."""
     call_rhs(rhs, model, t, y, z, stim, dy, w)
     return w[W_FY] if kind == EV_TAKEOFF else guard_margin(w, opts[O_LCEREL_MIN], opts[O_LCEREL_MAX])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def illinois_theta(a, b, ga, gb):
     """The next trial point of the Illinois method in (a, b): the secant root, or the midpoint when it falls outside."""
     theta = b - gb * (b - a) / (gb - ga) if gb != ga else 0.5 * (a + b)
     return theta if a < theta < b else 0.5 * (a + b)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def illinois_bracket(theta, gt, a, b, ga, gb, side):
     """The Illinois method's new bracket (a, b, g(a), g(b), side) after the event function's value gt at theta."""
     if gt > 0.0:
@@ -718,7 +718,7 @@ def stiff_jacobian(rhs, model, t, y, z, stim, f0, fp, yp, jd, jc, wt, n_block):
     return hmax
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def w_stage(h, fs, y_u, K, jd, jc, n_block, ny):
     """Stage increment K = (I - h gamma A)^-1 (h fs + h A u), A = the CE rows (jc, jd): explicit outside the CE block.
 

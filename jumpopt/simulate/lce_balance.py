@@ -27,7 +27,7 @@ def positive_root(a, b, c):
     return 2.0 * c / (b + math.sqrt(b * b + 4.0 * a * c))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def solve_lce_closed(lmtc, A, B, lse0, kse, lpe0, kpe, guess, lse_prev):
     """CE length (m) with F_SE = F_CE + F_PE, F_CE = A + B lce (A.7), in closed form (D.4).
 
