@@ -5,7 +5,7 @@ Muscle geometry from the skeleton state, activation, and the skeleton's response
 `compose_jump` is the jump's rhs built from a CE model's per-muscle functions (docs/model.md §10): every
 ce_*.py kernel is that one call, inlined at Numba-IR level (so the CE's functions are direct calls and the
 kernel stays cacheable). The rhs allocates nothing: it works in the caller's flat scratch vector ws (no views), and
-the helpers are inline="always", so a kernel's rhs is one function (docs/model.md §8).
+the helpers are forceinline=True (LLVM alwaysinline, typed once), so a kernel's rhs is one function (docs/model.md §8).
 """
 import math
 
