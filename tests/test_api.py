@@ -53,13 +53,14 @@ def test_public_names_work_from_the_top_level():
 
 
 def test_a_hill_jump_imports_and_loads_only_the_hill_kernels():
-    """A fresh interpreter's Hill jump imports no other CE module, task or runner, and compiles/loads only DOPRI5.
+    """A fresh interpreter's Hill jump imports no other CE module, task or runner, and compiles/loads only DOPRI5's address form.
 
     The warm start (docs/model.md §8.1) is then numpy, numba and Numba's target set-up, plus this path alone."""
     code = ("import sys; from jumpopt.config import load_config; from jumpopt.simulate import Simulator, integrators as I; "
             f"Simulator(load_config({str(CONFIGS / 'hill.toml')!r})).run(record=False); "
             "print(sorted(m for m in sys.modules if m.startswith('jumpopt'))); "
-            "print(len(I.dopri5.overloads), len(I.heun.overloads), len(I.heun_ranged.overloads))")
+            "print(len(I.dopri5_at.overloads), len(I.dopri5.overloads), len(I.heun_at.overloads), "
+            "len(I.heun_ranged_at.overloads), len(I.heun.overloads), len(I.heun_ranged.overloads))")
     mods, counts = fresh(code).splitlines()
     loaded = set(eval(mods))
     assert "jumpopt.simulate.ce_hill" in loaded
@@ -67,7 +68,7 @@ def test_a_hill_jump_imports_and_loads_only_the_hill_kernels():
                                                  "jumpopt.runner", "jumpopt.analysis"))} - {"jumpopt.simulate.ce_hill"}
     assert not others and not loaded & {"jumpopt.simulate.lce_balance", "jumpopt.model.biophysical",
                                          "jumpopt.model.huxley", "jumpopt.crossbridge", "jumpopt.ga.cmaes"}
-    assert counts == "1 0 0"
+    assert counts == "1 0 0 0 0 0"
 
 
 def test_validating_a_config_compiles_nothing():

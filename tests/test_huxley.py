@@ -255,7 +255,7 @@ def test_ranged_heun_steps_equal_full_steps(huxley_config):
     ranged, full, plain = Simulator(cfg), Simulator(cfg), Simulator(cfg)
     assert ranged.kernel is I.heun_ranged
     full.rhs = I.first_class(_rhs_reporting_no_ranges, L.RHS_SIG)   # the ranged kernel, nothing reported
-    plain.kernel = I.METHODS["heun"].compiled()                      # the kernel that ignores the reports
+    plain.kernel = I.METHODS["heun"].kernel_for()                    # the kernel that ignores the reports
     statuses = []
     for T in (None, (0.21, 0.03, 0.11, 0.4, 0.07, 0.33)):
         a, b, c = ranged.run(T), full.run(T), plain.run(T)

@@ -79,18 +79,22 @@ def test_all_finite_sum_sees_every_non_finite_entry(bad, where):
 
 
 def test_kernel_refuses_other_argument_types():
-    """A kernel is compiled for INTEGRATOR_SIG only: switch times in float32 are an error, not a silent new compile."""
+    """A run compiles the kernel's address form for ADDRESS_SIG only (switch times in float32 are an error, not a
+    silent new compile), and not the INTEGRATOR_SIG kernel itself (docs/model.md §8)."""
     sim = Simulator(load_config(ROOT / "configs" / "hill.toml"))
     res = sim.run(None, record=False)
     assert res.status.name == "OK"
+    at = I.address_kernel(sim.kernel)
+    assert at is I.dopri5_at and len(sim.kernel.overloads) == 0
     model = (sim.arrays.sp, sim.mp.copy(), sim.setup.cp, sim.arrays.ip)
-    args = [sim.rhs, sim.advance, model, sim.y0.copy(), sim.setup.z.copy(), np.zeros(6), sim.init.stim0,
-            sim._options(0.5, False), sim.iopts, np.zeros((1, I.REC_COLS)), np.zeros((1, 1)), np.zeros(I.N_INFO)]
-    n_overloads = len(sim.kernel.overloads)
+    args = [sim.rhs.address, sim.advance.address, model, sim.y0.copy(), sim.setup.z.copy(), np.zeros(6),
+            sim.init.stim0, sim._options(0.5, False), sim.iopts, np.zeros((1, I.REC_COLS)), np.zeros((1, 1)),
+            np.zeros(I.N_INFO)]
+    n_overloads = len(at.overloads)
     args[5] = np.zeros(6, dtype=np.float32)
     with pytest.raises(TypeError):
-        sim.kernel(*args)
-    assert len(sim.kernel.overloads) == n_overloads == 1
+        at(*args)
+    assert len(at.overloads) == n_overloads == 1
 
 
 def test_entry_point_runs_equal_dispatcher_runs():

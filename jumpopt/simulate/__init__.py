@@ -40,7 +40,7 @@ class Simulator:
         self.setup = self.ce.setup(config, self.arrays, self.init)
         ic = config.integrator
         self.method = I.METHODS[ic.method]
-        self.kernel = self.method.compiled(self.setup.dy_ranges)
+        self.kernel = self.method.kernel_for(self.setup.dy_ranges)     # run through its address form (§8)
         self.rhs = I.first_class(self.ce.rhs, L.RHS_SIG)
         self.advance = I.first_class(self.ce.advance, L.ADVANCE_SIG)
         self.entry = None       # the kernel's compiled entry point, once the first run has checked the argument types
@@ -120,11 +120,12 @@ class Simulator:
         opts[I.O_RECORD_DT] = self.record_dt if record else 0.0
         opts[I.O_T_OFF] = t_off
         if self.entry is None:
-            # the dispatcher checks the argument types once (a TypeError for anything but INTEGRATOR_SIG); every later
-            # run builds the same types, so it calls the compiled entry point of the kernel's address form, skipping
-            # the per-call type resolution (about 50 us per run) and the unboxing of rhs and advance (9 us, §8)
-            self.kernel(self.rhs, self.advance, self.model, y_out, z_out, T_kernel, self.init.stim0, opts, self.iopts,
-                        rec, snap, info)
+            # the dispatcher of the kernel's address form checks the argument types once (a TypeError for anything
+            # but ADDRESS_SIG; rhs and advance are resolved for their signatures by first_class); every later run
+            # builds the same types, so it calls the compiled entry point, skipping the per-call type resolution
+            # (about 50 us per run); the addresses spare the unboxing of rhs and advance (9 us, §8)
+            I.address_kernel(self.kernel)(self.rhs.address, self.advance.address, self.model, y_out, z_out, T_kernel,
+                                          self.init.stim0, opts, self.iopts, rec, snap, info)
             self.entry = I.address_entry(self.kernel)
         else:
             self.entry(self.rhs.address, self.advance.address, self.model, y_out, z_out, T_kernel, self.init.stim0,

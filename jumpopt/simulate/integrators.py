@@ -1017,33 +1017,40 @@ ADDRESS_SIG = types.int64(types.int64, types.int64, *INTEGRATOR_SIG.args[2:])
 
 @njit(cache=True)
 def heun_at(rhs, advance, model, y_io, z_io, t_switch, stim0, opts, iopts, rec, snap, info):
-    """heun with rhs and advance at the addresses of their C wrappers (ADDRESS_SIG)."""
-    return heun(rhs_at(rhs), advance_at(advance), model, y_io, z_io, t_switch, stim0, opts, iopts, rec, snap, info)
+    """heun with rhs and advance at the addresses of their C wrappers (ADDRESS_SIG); calls the step loop, not heun."""
+    return heun_steps(rhs_at(rhs), advance_at(advance), run_model(model), new_work(y_io, z_io, t_switch.size), y_io,
+                      z_io, t_switch, stim0, opts, iopts, rec, snap, info, False)
 
 
 @njit(cache=True)
 def heun_ranged_at(rhs, advance, model, y_io, z_io, t_switch, stim0, opts, iopts, rec, snap, info):
-    """heun_ranged with rhs and advance at the addresses of their C wrappers (ADDRESS_SIG)."""
-    return heun_ranged(rhs_at(rhs), advance_at(advance), model, y_io, z_io, t_switch, stim0, opts, iopts, rec, snap,
-                       info)
+    """heun_ranged with rhs and advance at the addresses of their C wrappers (ADDRESS_SIG); calls the step loop."""
+    return heun_steps(rhs_at(rhs), advance_at(advance), run_model(model), new_work(y_io, z_io, t_switch.size), y_io,
+                      z_io, t_switch, stim0, opts, iopts, rec, snap, info, True)
 
 
 @njit(cache=True)
 def dopri5_at(rhs, advance, model, y_io, z_io, t_switch, stim0, opts, iopts, rec, snap, info):
-    """dopri5 with rhs and advance at the addresses of their C wrappers (ADDRESS_SIG)."""
-    return dopri5(rhs_at(rhs), advance_at(advance), model, y_io, z_io, t_switch, stim0, opts, iopts, rec, snap, info)
+    """dopri5 with rhs and advance at the addresses of their C wrappers (ADDRESS_SIG); calls the step loop, not dopri5."""
+    return dopri5_steps(rhs_at(rhs), advance_at(advance), run_model(model), new_work(y_io, z_io, t_switch.size), y_io,
+                        z_io, t_switch, stim0, opts, iopts, rec, snap, info)
 
 
 ADDRESS_KERNELS = {"heun": heun_at, "heun_ranged": heun_ranged_at, "dopri5": dopri5_at}
 
 
-def address_entry(kernel):
-    """The compiled entry point (ADDRESS_SIG) of the address form of kernel (heun, heun_ranged or dopri5; §8)."""
+def address_kernel(kernel):
+    """The address form of kernel (heun, heun_ranged or dopri5) compiled for ADDRESS_SIG only (cache-loaded; §8)."""
     at = ADDRESS_KERNELS[kernel.py_func.__name__]
     if not at.overloads:
         at.compile(ADDRESS_SIG.args)
-        at.disable_compile()
-    return at.overloads[ADDRESS_SIG.args].entry_point
+        at.disable_compile()                   # any other argument types are an error, not a new compile
+    return at
+
+
+def address_entry(kernel):
+    """The compiled entry point (ADDRESS_SIG) of the address form of kernel (heun, heun_ranged or dopri5; §8)."""
+    return address_kernel(kernel).overloads[ADDRESS_SIG.args].entry_point
 
 
 class Method(NamedTuple):
@@ -1054,13 +1061,18 @@ class Method(NamedTuple):
     always_breakpoint: bool          # True: the STIM of a step is that of its start (switch_mode ignored)
     ranged_kernel: object = None     # the kernel for a CE whose rhs reports its derivative's ranges (None: kernel)
 
+    def kernel_for(self, ranged: bool = False):
+        """The kernel (the ranged one for a CE with CESetup.dy_ranges), not compiled: the Simulator runs its address
+        form (address_kernel), so the INTEGRATOR_SIG kernel compiles only when called itself (docs/model.md §8)."""
+        return self.ranged_kernel if ranged and self.ranged_kernel is not None else self.kernel
+
     def compiled(self, ranged: bool = False):
         """The kernel (the ranged one for a CE with CESetup.dy_ranges) compiled for INTEGRATOR_SIG only, loaded
         from the Numba cache when it is there.
 
         Lazy, so that importing jumpopt.simulate loads no kernel and a run loads only the one it uses.
         """
-        kernel = self.ranged_kernel if ranged and self.ranged_kernel is not None else self.kernel
+        kernel = self.kernel_for(ranged)
         if not kernel.overloads:
             kernel.compile(INTEGRATOR_SIG.args)
             kernel.disable_compile()               # any other argument types are an error, not a new compile
