@@ -68,25 +68,50 @@ def _config(name: str):
     return with_overrides(cfg, over) if over else cfg
 
 
-def time_model(name: str, repeats: int) -> dict:
-    """ms per jump (median, and the best run: a lower bound on a shared machine), steps, rhs calls, us per rhs, x real time."""
+def _reps(name: str, repeats: int) -> int:
+    """Timed runs of a model: one for the reference solver, a third for Heun, else `repeats`."""
+    return 1 if name == "huxley" else (max(3, repeats // 3) if name == "hill-heun" else repeats)
+
+
+def time_models(names, repeats: int) -> dict:
+    """Per model: ms per jump (median, best), steps, rhs calls, us per rhs, x real time, and x Hill adaptive.
+
+    The models' runs are interleaved, one run of each per round, and a model's ratio to Hill adaptive is the median
+    of its rounds' ratios to the Hill run beside it: this VM's speed changes by 1.6x within seconds (§8.1), and
+    adjacent runs see the same phase.
+    """
     from .simulate import Simulator
-    sim = Simulator(_config(name))
-    res = sim.run(P1, record=False)
-    reps = 1 if name == "huxley" else (max(3, repeats // 3) if name == "hill-heun" else repeats)
-    times, cpu = [], []
-    for _ in range(reps):
-        t0, c0 = time.perf_counter(), time.process_time()
-        res = sim.run(P1, record=False)
-        times.append(time.perf_counter() - t0)
-        cpu.append(time.process_time() - c0)
-    sec = float(np.median(times))
-    return {"ms_per_jump": 1e3 * sec, "ms_per_jump_best": 1e3 * min(times), "cpu_ms_per_jump": 1e3 * float(np.median(cpu)),
-            "steps": int(res.n_steps),
-            "rhs": int(res.n_rhs),
-            "us_per_rhs": 1e6 * sec / max(int(res.n_rhs), 1), "x_real_time": float(res.pushoff_from_switch) / sec,
-            "status": str(res.status), "height": float(res.height), "takeoff_time": float(res.takeoff_time),
-            "repeats": reps}
+    sims = {name: Simulator(_config(name)) for name in names}
+    results = {name: sim.run(P1, record=False) for name, sim in sims.items()}      # compiles or loads, then warm
+    pacer = "hill-adaptive" if "hill-adaptive" in sims else None
+    times = {name: [] for name in names}
+    cpu = {name: [] for name in names}
+    ratios = {name: [] for name in names}
+    for r in range(max(_reps(n, repeats) for n in names)):
+        this = {}
+        for name, sim in sims.items():
+            if r >= _reps(name, repeats):
+                continue
+            t0, c0 = time.perf_counter(), time.process_time()
+            results[name] = sim.run(P1, record=False)
+            this[name] = time.perf_counter() - t0
+            times[name].append(this[name])
+            cpu[name].append(time.process_time() - c0)
+        for name, sec in this.items():
+            if pacer in this:
+                ratios[name].append(sec / this[pacer])
+    out = {}
+    for name in names:
+        res, sec = results[name], float(np.median(times[name]))
+        out[name] = {"ms_per_jump": 1e3 * sec, "ms_per_jump_best": 1e3 * min(times[name]),
+                     "cpu_ms_per_jump": 1e3 * float(np.median(cpu[name])),
+                     "steps": int(res.n_steps), "rhs": int(res.n_rhs),
+                     "us_per_rhs": 1e6 * sec / max(int(res.n_rhs), 1),
+                     "x_real_time": float(res.pushoff_from_switch) / sec,
+                     "x_hill_adaptive": float(np.median(ratios[name])) if ratios[name] else None,
+                     "status": str(res.status), "height": float(res.height), "takeoff_time": float(res.takeoff_time),
+                     "repeats": len(times[name])}
+    return out
 
 
 def ga_mix(n: int = 200, seed: int = 0) -> list[tuple]:
@@ -125,21 +150,27 @@ def ga_throughput(n: int, repeats: int, workers=(1, 2)) -> dict:
     out = {"simulations_per_second": {}, "mix_cost_ratio": float(costs.mean() / good),
            "good_jump_ms": 1e3 * good, "mix_mean_ms": 1e3 * float(costs.mean()), "mix_statuses": statuses,
            "mix_ms_by_status": _by_status(sim, items, costs)}
-    # every pool is open at once and their passes alternate, so a change of the machine's speed hits them alike;
-    # the speed-up is the median of the passes' ratios
+    # every pool is open at once and their passes alternate (ABBA), so a change of the machine's speed hits them
+    # alike; the speed-up is the median of the adjacent passes' ratios
     evaluator = Evaluator(config)
     with contextlib.ExitStack() as stack:
         pools = {w: stack.enter_context(ProcessPool(evaluator, workers=w)) for w in workers}
         for w, pool in pools.items():
             pool.map(items[: 4 * w])
         walls: dict = {w: [] for w in workers}
-        for _ in range(max(5, repeats // 2)):      # 5 alternating passes at least: the speed-up is a median of 5
-            for w, pool in pools.items():
+        busy: dict = {w: [] for w in workers}
+        order = list(pools)
+        for k in range(2 * max(6, repeats)):      # ABBA: each pass beside one of every other pool, 12 rounds at least
+            for w in (order if k % 2 == 0 else order[::-1]):
                 t0 = time.perf_counter()
-                pool.map(items)
+                records = pools[w].map(items)
                 walls[w].append(time.perf_counter() - t0)
+                busy[w].append(sum(r["seconds"] for r in records) / (w * walls[w][-1]))
     for w in workers:
         out["simulations_per_second"][str(w)] = len(items) / float(np.median(walls[w]))
+    # the share of the pass's worker time spent inside simulations: the executor's efficiency, which the machine's
+    # speed changes do not move
+    out["worker_busy"] = {str(w): float(np.median(busy[w])) for w in workers}
     if 1 in walls and 2 in walls:
         out["speedup_2_over_1"] = float(np.median(np.array(walls[1]) / np.array(walls[2])))
     return out
@@ -197,11 +228,7 @@ def run_bench(models=None, repeats: int = 11, ga: bool = True, compile_time: boo
         from .errors import ConfigError
         raise ConfigError(f"--models: unknown model {unknown[0]!r} (expected some of {', '.join(MODELS)})")
     report = {"machine": machine(), "models": {}}
-    for m in models:
-        report["models"][m] = time_model(m, repeats)
-    base = report["models"].get("hill-adaptive", {}).get("ms_per_jump")
-    for r in report["models"].values():
-        r["x_hill_adaptive"] = r["ms_per_jump"] / base if base else None
+    report["models"] = time_models(models, repeats)
     if ga:
         report["ga"] = ga_throughput(ga_n, repeats)
     if compile_time:
@@ -229,6 +256,9 @@ def format_report(r: dict) -> str:
         lines.append(f"GA mix (200 near-optimal + 200 random, configs/hill.toml): {sps}; mean cost / good jump "
                      f"{g['mix_cost_ratio']:.2f} ({g['mix_mean_ms']:.3f} ms / {g['good_jump_ms']:.3f} ms); statuses "
                      f"{g['mix_statuses']}")
+        if "speedup_2_over_1" in g:
+            busy = ", ".join(f"{k} worker(s) {100 * v:.1f} %" for k, v in g["worker_busy"].items())
+            lines.append(f"2-worker speed-up {g['speedup_2_over_1']:.2f} (median of adjacent passes); workers busy {busy}")
     if "compile" in r:
         c = r["compile"]
         per = ", ".join(f"{k} {v:.1f} s" for k, v in c["cold_s"].items() if k not in ("import_s", "total_s"))
