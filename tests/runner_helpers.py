@@ -164,6 +164,13 @@ class WaitForOthers:
         return item, os.getpid(), len(os.listdir(self.folder))
 
 
+class Unpicklable:
+    """Picklable callable whose results do not pickle (a lambda)."""
+
+    def __call__(self, item):
+        return lambda: item
+
+
 class RaisesAt:
     """Picklable callable: item `bad` raises ValueError, the others return item * 2."""
 

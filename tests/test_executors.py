@@ -11,7 +11,7 @@ import pytest
 from jumpopt.runner import DaskPool, ExecutorError, Pool, ProcessPool, SerialExecutor, SerialPool, optimize
 from jumpopt.runner.rundir import RunDir
 
-from runner_helpers import AlwaysDie, DieOnce, RaisesAt, Slow, WaitForOthers, assert_same_run, tiny_config
+from runner_helpers import AlwaysDie, DieOnce, RaisesAt, Slow, Unpicklable, WaitForOthers, assert_same_run, tiny_config
 
 
 @pytest.fixture(scope="module")
@@ -80,6 +80,10 @@ def test_process_worker_exception_reaches_the_caller_and_the_pool_lives_on():
             pool.map(range(12))
         assert pool.map([1, 2, 3]) == [2, 4, 6]
         assert pool.map(range(6, 30)) == [2 * i for i in range(6, 30)] and pool.restarts == 0
+    with ProcessPool(Unpicklable(), workers=2) as pool:        # results that cannot travel: an error, not a lost worker
+        with pytest.raises(ExecutorError, match=r"^a result of .* cannot be sent to the parent"):
+            pool.map(range(4))
+        assert pool.restarts == 0
 
 
 def test_same_seed_same_run_on_every_executor(reference):

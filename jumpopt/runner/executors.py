@@ -225,7 +225,11 @@ def _pull_worker(conn, fn, claimed, lock) -> None:
             except Exception:  # an exception that does not pickle
                 conn.send(("error", ExecutorError(f"{type(exc).__name__}: {exc}")))
             continue
-        conn.send(("ok", done))
+        try:
+            conn.send(("ok", done))
+        except Exception as exc:  # a result that does not pickle: the caller learns what, the worker lives on
+            conn.send(("error", ExecutorError(f"a result of {fn!r} cannot be sent to the parent "
+                                              f"({type(exc).__name__}: {exc})")))
 
 
 class ProcessPool(Pool):
