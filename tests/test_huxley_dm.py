@@ -193,7 +193,7 @@ def test_loss_table_matches_the_exact_losses():
 
 
 def test_shape_rates_table_is_shape_rates_to_the_table_error(rates):
-    """The kernel's rates: shape_rates within the table error inside its domain, the same (1e-12) outside."""
+    """The kernel's rates: shape_rates within the table error inside its domain, shape_rates itself outside."""
     lt = DM.loss_table(*RATES)
     args = (*rates.s, *RATES, rates.tab, rates.nq)
     for z, a, inside in (((-0.7, 0.52, 2 * math.log(0.256)), 0.8, True), ((-2.0, 1.3, 2 * math.log(0.15)), 0.1, True),
@@ -205,7 +205,7 @@ def test_shape_rates_table_is_shape_rates_to_the_table_error(rates):
             np.testing.assert_allclose(got, want, rtol=0, atol=1e-4 * np.abs(want).max())
             assert np.any(got != want)
         else:
-            np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12 * np.abs(want).max())
+            np.testing.assert_array_equal(got, want)
 
 
 def test_quadrature_does_not_dominate():

@@ -541,7 +541,6 @@ def shape_rates(lq0, p, lvar, a, s0, s1, s2, f1, g1, g2, g3, eps, tab, nq):
     """
     lq = min(max(lq0, -300.0), 300.0)          # keeps every term finite for any finite state (never reached)
     q0 = fast_exp(lq)
-    r = a / q0
     var = fast_exp(min(max(lvar, -30.0), 30.0))
     p = min(max(p, -1e3), 1e3)
     pe = min(max(p, P_MIN), P_MAX)
@@ -549,12 +548,23 @@ def shape_rates(lq0, p, lvar, a, s0, s1, s2, f1, g1, g2, g3, eps, tab, nq):
     e0, e1, e2, eg = loss_moments(1.0, pe, ve, f1, g1, g2, g3, eps, tab, nq)
     c1 = e1 - pe * e0
     c2 = e2 - 2.0 * pe * e1 + (pe * pe - ve) * e0
+    dl0, dp, dlv, k1 = _rates_from_losses(q0, a, p, var, s0, s1, s2, e0, c1, c2, e1 + (p - pe) * e0)
+    return dl0, dp, dlv, k1, q0 * eg, q0
+
+
+@numba.njit(cache=True, inline="always", **NO_REFCOUNT)
+def _rates_from_losses(q0, a, p, var, s0, s1, s2, e0, c1, c2, phi1):
+    """(d ln Q0/dt, dp/dt without u, d ln sigma^2/dt, K1) from the centred losses (`shape_rates`, §11.3).
+
+    e0 = E[k], c1 = E[(x - p) k], c2 = E[((x - p)^2 - sigma^2) k], phi1 = Phi1 / Q0 = E[x k], k = f + g.
+    """
+    r = a / q0
     src2 = s2 - 2.0 * p * s1 + (p * p - var) * s0
     dl0 = r * s0 - e0
     dp = r * (s1 - p * s0) - c1
     dlv = (r * src2 - c2) / var
-    k1 = a * s1 - q0 * (e1 + (p - pe) * e0)
-    return dl0, dp, dlv, k1, q0 * eg, q0
+    k1 = a * s1 - q0 * phi1
+    return dl0, dp, dlv, k1
 
 
 @intrinsic
@@ -654,29 +664,15 @@ def shape_rates_table(lq0, p, lvar, a, s0, s1, s2, f1, g1, g2, g3, eps, tab, nq,
     """`shape_rates` with the losses from the table `lt` inside its domain, exact outside (docs/model.md §11.3 (8)).
 
     Same returns as `shape_rates`. Inside the table domain (LT_P_LO..LT_P_HI, LT_S_LO..LT_S_HI, within the clamps)
-    the losses are `table_losses` (interpolation error < 1e-8 of E0, < 1e-4 s^-1 in all four); elsewhere
-    `loss_moments`.
+    the losses are `table_losses` (interpolation error < 1e-8 of E0, < 1e-4 s^-1 in all four); elsewhere it is
+    `shape_rates` itself.
     """
-    lq = min(max(lq0, -300.0), 300.0)
-    q0 = fast_exp(lq)
-    r = a / q0
-    lv = min(max(lvar, -30.0), 30.0)
-    var = fast_exp(lv)
-    p = min(max(p, -1e3), 1e3)
-    if lt[LT_P_LO_I] <= p <= lt[LT_P_HI_I] and lt[LT_V_LO_I] <= lv <= lt[LT_V_HI_I]:
-        e0, c1, d2, eg = _table_losses(lt, p, lv)
-        c2 = var * d2
-    else:
-        pe = min(max(p, P_MIN), P_MAX)
-        ve = min(max(var, S2_MIN), S2_MAX)
-        e0, e1, e2, eg = loss_moments(1.0, pe, ve, f1, g1, g2, g3, eps, tab, nq)
-        c1 = e1 - pe * e0                         # so that c1 + p e0 = e1 + (p - pe) e0, as in shape_rates
-        c2 = e2 - 2.0 * pe * e1 + (pe * pe - ve) * e0
-    src2 = s2 - 2.0 * p * s1 + (p * p - var) * s0
-    dl0 = r * s0 - e0
-    dp = r * (s1 - p * s0) - c1
-    dlv = (r * src2 - c2) / var
-    k1 = a * s1 - q0 * (c1 + p * e0)
+    if not (lt[LT_P_LO_I] <= p <= lt[LT_P_HI_I] and lt[LT_V_LO_I] <= lvar <= lt[LT_V_HI_I]):
+        return shape_rates(lq0, p, lvar, a, s0, s1, s2, f1, g1, g2, g3, eps, tab, nq)
+    q0 = fast_exp(min(max(lq0, -300.0), 300.0))
+    var = fast_exp(lvar)
+    e0, c1, d2, eg = _table_losses(lt, p, lvar)
+    dl0, dp, dlv, k1 = _rates_from_losses(q0, a, p, var, s0, s1, s2, e0, c1, var * d2, c1 + p * e0)
     return dl0, dp, dlv, k1, q0 * eg, q0
 
 
