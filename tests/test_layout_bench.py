@@ -83,3 +83,31 @@ def test_bench_bad_model(capsys):
     assert main(["bench", "--models", "hill-rk4", "--no-ga", "--no-compile"]) == 2
     err = capsys.readouterr().err
     assert "--models" in err and "hill-rk4" in err and len(err.strip().splitlines()) == 1
+
+
+def test_bench_ratio_compares_runs_of_the_same_round(monkeypatch):
+    """The machine slows 3x halfway through: the ratio to Hill stays the true 2.0 (a ratio of medians over
+    models timed one after another would read 6.0), and every model is timed `repeats` times, interleaved."""
+    import importlib
+    import types
+
+    clock = {"t": 0.0, "calls": 0}
+    cost = {"hill-adaptive": 1.0, "huxley-dm": 2.0}
+
+    class FakeSimulator:
+        def __init__(self, name):
+            self.name = name
+
+        def run(self, pattern, record=False):
+            clock["calls"] += 1
+            clock["t"] += cost[self.name] * (3.0 if clock["calls"] > 8 else 1.0)   # calls 1..2 warm up
+            return types.SimpleNamespace(n_steps=10, n_rhs=60, pushoff_from_switch=0.3, status="ok", height=1.5,
+                                         takeoff_time=0.35)
+
+    monkeypatch.setattr(importlib.import_module("jumpopt.simulate"), "Simulator", FakeSimulator)
+    monkeypatch.setattr(bench, "_config", lambda name: name)
+    monkeypatch.setattr(bench, "time", types.SimpleNamespace(perf_counter=lambda: clock["t"], process_time=lambda: 0.0))
+    out = bench.time_models(["hill-adaptive", "huxley-dm"], 7)
+    assert out["huxley-dm"]["x_hill_adaptive"] == 2.0 and out["hill-adaptive"]["x_hill_adaptive"] == 1.0
+    assert out["huxley-dm"]["repeats"] == out["hill-adaptive"]["repeats"] == 7
+    assert out["hill-adaptive"]["ms_per_jump"] == 3000.0 and out["huxley-dm"]["ms_per_jump"] == 6000.0

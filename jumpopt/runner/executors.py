@@ -1,7 +1,7 @@
 """Executors: map a picklable callable over a batch, in submission order, in chunks.
 
-A `Pool` wraps any `concurrent.futures.Executor`: the batch is cut into chunks (one task each, so
-the per-task overhead stays small against a millisecond simulation), the chunks are submitted,
+The base `Pool` wraps any `concurrent.futures.Executor`: the batch is cut into chunks (one task each,
+so the per-task overhead stays small against a millisecond simulation), the chunks are submitted,
 and the results come back in submission order whatever finished first. Three kinds:
 
 - `SerialPool`: runs in the calling process (`SerialExecutor`, a synchronous Executor).
@@ -37,6 +37,12 @@ from ..errors import JumpoptError
 
 class ExecutorError(JumpoptError):
     """An executor cannot be started or reached, or lost its workers too often."""
+
+
+def _lost_too_often(losses: int, n: int, last: BaseException) -> ExecutorError:
+    """The one-line error after more than run.retries losses of workers in one batch of n items."""
+    return ExecutorError(f"run.retries: workers were lost {losses} times in one batch of {n} "
+                         f"(last: {type(last).__name__}: {last})")
 
 
 def _apply(fn, chunk):
@@ -150,8 +156,7 @@ class Pool:
             if lost:
                 losses += 1
                 if losses > self.retries:
-                    raise ExecutorError(f"run.retries: workers were lost {losses} times in one batch of "
-                                        f"{len(items)} (last: {type(error).__name__}: {error})")
+                    raise _lost_too_often(losses, len(items), error)
                 self.restarts += 1
                 self.restart()
             todo = lost
@@ -314,8 +319,7 @@ class ProcessPool(Pool):
             except WorkerLost as exc:
                 losses += 1
                 if losses > self.retries:
-                    raise ExecutorError(f"run.retries: workers were lost {losses} times in one batch of "
-                                        f"{len(items)} (last: {type(exc).__name__}: {exc})") from None
+                    raise _lost_too_often(losses, len(items), exc) from None
                 self.restarts += 1
                 self.restart()
         if error is not None:
