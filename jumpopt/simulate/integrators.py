@@ -73,6 +73,7 @@ from .layout import (
     Y_CE,
     Y_GAMMA,
     Y_PHI,
+    Y_WORK,
     Layout,
     V,
 )
@@ -656,12 +657,12 @@ RB1, RB2, RB3, RB4 = 2.4212380706095346e-01, -1.2232505839045147e+00, 1.54526025
 RE1, RE2, RE3, RE4 = (RB1 - 3.7810903145819369e-01, RB2 + 9.6042292212423178e-02, RB3 - 0.5,
                       RB4 - 2.1793326075422950e-01)        # b - b_hat
 RC2, RC3 = RA21, RA31 + RA32
-STIFF_ENTER = 15         # accepted DOPRI5 steps with h|lambda| > 3.25 before the W step is tried (Hairer's dopri5)
+STIFF_ENTER = 3          # accepted DOPRI5 steps with h|lambda| > 3.25 before the W step is tried (Hairer's dopri5)
 STIFF_RESET = 6          # non-stiff accepted steps that reset that count
 STIFF_HLAMBDA = 3.25     # DOPRI5's stability boundary on the negative real axis (~3.3)
 STIFF_ON = 2.0           # ... and taken when h max|J_ii| of the CE block then reaches this (the stiffness is the block's)
 JAC_DELTA = 1e-11        # relative finite-difference increment of the CE rows of the Jacobian
-JAC_EVERY = 3            # accepted W steps per Jacobian: a W-method keeps its order with any W (docs/model.md §8)
+JAC_EVERY = 6            # accepted W steps per Jacobian: a W-method keeps its order with any W (docs/model.md §8)
 JAC_SECANT = 1e-7        # relative half-width of the secants around the state (stiff_jacobian)
 
 
@@ -766,16 +767,36 @@ def rosw_step(rhs, model, t, h, t1, y, z, stim, k, jd, jc, n_block, ys, yout, wt
         yout[i] = y[i] + RB1 * K1[i] + RB2 * K2[i] + RB3 * K3[i] + RB4 * K4[i]
 
 
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
+def rosw_e(k, i):
+    """State i of the embedded error estimate sum_j (b_j - b_hat_j) K_j of rosw_step."""
+    return RE1 * k[1, i] + RE2 * k[2, i] + RE3 * k[3, i] + RE4 * k[4, i]
+
+
 @njit(cache=True, **NO_REFCOUNT)
-def rosw_error(y, y1, k, rtol, atol):
-    """RMS norm of the embedded 2nd-order error estimate of rosw_step, scale atol + rtol max(|y0|, |y1|)."""
+def rosw_error(y, y1, k, h, jd, jc, n_block, rtol, atol):
+    """RMS norm of W^-1 (embedded error estimate of rosw_step) over the states but the CE work (§8).
+
+    W^-1 = (I - h gamma A)^-1 filters the estimate (Shampine 1982; Hairer & Wanner II §IV.8 (8.20)): explicit per
+    muscle, as in w_stage, and the identity outside the CE block. The CE work states are quadratures (nothing depends
+    on them) and stay out of the W step's error test, as quadratures may in CVODES; scale atol + rtol max(|y0|, |y1|).
+    """
     err = 0.0
     ny = y.size
+    hg = h * RG
     for i in range(ny):
-        e = RE1 * k[1, i] + RE2 * k[2, i] + RE3 * k[3, i] + RE4 * k[4, i]
+        if Y_WORK <= i < Y_WORK + NM:
+            continue
+        e = rosw_e(k, i)
+        if Y_CE <= i < Y_CE + n_block:
+            m = i - Y_CE
+            a_e = jc[m, 4] * rosw_e(k, Y_GAMMA + m)
+            for c in range(4):
+                a_e += jc[m, c] * rosw_e(k, Y_PHI + c)
+            e = (e + hg * a_e) / (1.0 - hg * jd[i])
         sc = atol + rtol * max(abs(y[i]), abs(y1[i]))
         err += (e / sc) ** 2
-    return math.sqrt(err / ny)
+    return math.sqrt(err / (ny - NM))
 
 
 @njit(cache=True)
@@ -783,7 +804,7 @@ def rosw_trial(rhs, model, t, h, y, z, stim, k, jd, jc, n_block, ys, y1, wt, rto
     """One W step from (t, y), y'(t) first (k[0]): y1 at t + h, returns its error norm; the W step's test entry (§8)."""
     call_rhs(rhs, model, t, y, z, stim, k[0], wt)
     rosw_step(rhs, model, t, h, t + h, y, z, stim, k, jd, jc, n_block, ys, y1, wt)
-    return rosw_error(y, y1, k, rtol, atol)
+    return rosw_error(y, y1, k, h, jd, jc, n_block, rtol, atol)
 
 
 @njit(cache=True, **NO_REFCOUNT)
@@ -848,7 +869,7 @@ def dopri5_steps(rhs, advance, model, wk, y_io, z_io, t_switch, stim0, opts, iop
         if stiff:
             rosw_step(rhs, model, t, h, t1, y, z, stim, k, jd, jc, n_block, ys, y1, wt)
             cnt[C_RHS] += 3
-            err = rosw_error(y, y1, k, rtol, atol)
+            err = rosw_error(y, y1, k, h, jd, jc, n_block, rtol, atol)
             if math.isfinite(err) and err <= 1.0:
                 call_rhs(rhs, model, t1, y1, z, stim, k[6], w1)     # y'(t1): the next step's k[0]
                 cnt[C_RHS] += 1
