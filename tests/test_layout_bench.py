@@ -111,3 +111,53 @@ def test_bench_ratio_compares_runs_of_the_same_round(monkeypatch):
     assert out["huxley-dm"]["x_hill_adaptive"] == 2.0 and out["hill-adaptive"]["x_hill_adaptive"] == 1.0
     assert out["huxley-dm"]["repeats"] == out["hill-adaptive"]["repeats"] == 7
     assert out["hill-adaptive"]["ms_per_jump"] == 3000.0 and out["huxley-dm"]["ms_per_jump"] == 6000.0
+
+
+def test_bench_pool_passes_are_abba_and_busy_is_the_pools_own(monkeypatch):
+    """The machine slows 3x after the 8th pool pass: the 2-worker speed-up stays the true 1.8 (each pass is compared
+    with the other pool's pass beside it), worker_busy reads each pool's own efficiency (1.0 and 0.9), and the mix cost
+    ratio is the in-process 2.0 of a mix simulation over the good jump."""
+    import importlib
+    import types
+
+    clock = {"t": 0.0, "passes": 0}
+    efficiency = {1: 1.0, 2: 0.9}
+    per_item = 1e-3
+
+    class FakePool:
+        def __init__(self, evaluator, workers):
+            self.workers = workers
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            return False
+
+        def map(self, items):
+            clock["passes"] += 1
+            slow = 3.0 if clock["passes"] > 8 else 1.0
+            seconds = [per_item * slow] * len(items)
+            clock["t"] += sum(seconds) / (self.workers * efficiency[self.workers])
+            return [{"seconds": s} for s in seconds]
+
+    class FakeSimulator:
+        def __init__(self, config):
+            pass
+
+        def run(self, pattern, record=False):
+            clock["t"] += 1.0 if tuple(pattern) == bench.P2 else 2.0
+            return types.SimpleNamespace(status="ok")
+
+    runner = importlib.import_module("jumpopt.runner")
+    monkeypatch.setattr(runner, "ProcessPool", FakePool)
+    monkeypatch.setattr(runner, "Evaluator", lambda config: None)
+    monkeypatch.setattr(importlib.import_module("jumpopt.simulate"), "Simulator", FakeSimulator)
+    monkeypatch.setattr(importlib.import_module("jumpopt.config"), "load_config", lambda path: None)
+    monkeypatch.setattr(bench, "time", types.SimpleNamespace(perf_counter=lambda: clock["t"]))
+    out = bench.ga_throughput(5, 3)
+    assert clock["passes"] == 2 + 2 * 12                       # a warm-up per pool, then 12 ABBA rounds of both
+    assert out["speedup_2_over_1"] == pytest.approx(1.8, rel=1e-12)
+    assert out["worker_busy"]["1"] == pytest.approx(1.0, rel=1e-12)
+    assert out["worker_busy"]["2"] == pytest.approx(0.9, rel=1e-12)
+    assert out["mix_cost_ratio"] == 2.0 and out["mix_statuses"] == {"ok": 10}
