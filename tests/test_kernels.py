@@ -89,7 +89,7 @@ def test_kernel_refuses_other_argument_types():
     model = (sim.arrays.sp, sim.mp.copy(), sim.setup.cp, sim.arrays.ip)
     args = [sim.rhs.address, sim.advance.address, model, sim.y0.copy(), sim.setup.z.copy(), np.zeros(6),
             sim.init.stim0, sim._options(0.5, False), sim.iopts, np.zeros((1, I.REC_COLS)), np.zeros((1, 1)),
-            np.zeros(I.N_INFO)]
+            np.zeros(I.N_INFO), sim.fbuf, sim.ibuf]
     n_overloads = len(at.overloads)
     args[5] = np.zeros(6, dtype=np.float32)
     with pytest.raises(TypeError):

@@ -50,6 +50,8 @@ class Simulator:
         y0[L.Y_GAMMA:L.Y_GAMMA + 6] = self.init.gamma
         y0[L.N_SHARED:] = self.setup.y_ce
         self.y0 = y0
+        # the kernel's working buffers (its Work and the rhs scratch), reused by every run: the kernel initialises them (§8)
+        self.fbuf, self.ibuf = I.work_buffers(y0.size, self.setup.z.size, 6)
         self.mp = self.arrays.mp.copy()
         self.mp[:, MP_STIM0] = self.init.stim0
         # the fixed integer options, then the indices of the snapshot states
@@ -125,11 +127,11 @@ class Simulator:
             # builds the same types, so it calls the compiled entry point, skipping the per-call type resolution
             # (about 50 us per run); the addresses spare the unboxing of rhs and advance (9 us, §8)
             I.address_kernel(self.kernel)(self.rhs.address, self.advance.address, self.model, y_out, z_out, T_kernel,
-                                          self.init.stim0, opts, self.iopts, rec, snap, info)
+                                          self.init.stim0, opts, self.iopts, rec, snap, info, self.fbuf, self.ibuf)
             self.entry = I.address_entry(self.kernel)
         else:
             self.entry(self.rhs.address, self.advance.address, self.model, y_out, z_out, T_kernel, self.init.stim0,
-                       opts, self.iopts, rec, snap, info)
+                       opts, self.iopts, rec, snap, info, self.fbuf, self.ibuf)
         result = self._result(Tl, info, y_out, z_out, rec if record else None)
         if n_snap and self.ce.snapshots is not None:
             result = dataclasses.replace(result, snapshots=self.ce.snapshots(snap[:int(info[I.I_N_SNAP])], self.setup))

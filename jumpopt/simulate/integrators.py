@@ -45,10 +45,10 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from numba import literally, njit, types
+from numba import njit, types
 from numba.core import cgutils
 from numba.core.types import CompileResultWAP
-from numba.extending import intrinsic
+from numba.extending import intrinsic, register_jitable
 
 from ..model import numba_cache  # noqa: F401  (before any cached @njit; docs/model.md §8)
 from .body import MAX_DY_RANGES, N_WS, WS_DY, WS_N_DY
@@ -126,22 +126,60 @@ class Work(NamedTuple):
                        # those the rhs calls since the end of the step before reported (module docstring)
 
 
-@njit(cache=True)
-def new_work(y_io, z_io, n_switch):
-    """The buffers of one integration: copies of the initial state, zeroed derivatives and diagnostics."""
-    ny = y_io.size
-    # rhs may leave CE-specific w slots unwritten: the diagnostics start at 0
-    # y1 starts as a copy of y: Heun writes it only inside its ranges (module docstring)
-    return Work(y_io.copy(), y_io.copy(), z_io.copy(), z_io.copy(), np.zeros((7, ny)), np.empty(ny), np.empty(ny),
-                np.empty((5, ny)), np.zeros(NW), np.zeros(NW), np.zeros(NW), np.empty(n_switch),
-                np.zeros(ny), np.zeros((NM, 5)), np.zeros(7, dtype=np.int64), np.zeros(3),
-                np.zeros((2, MAX_DY_RANGES, 2), dtype=np.int64))
+N_IWORK = 7 + 2 * MAX_DY_RANGES * 2       # Work.cnt, Work.rng
+
+
+@register_jitable
+def work_floats(ny, nz, n_switch):
+    """Floats of one integration's buffers (work_buffers): Work's float arrays and the rhs scratch (docs/model.md §8)."""
+    return 17 * ny + 2 * nz + 3 * NW + NM * 5 + 3 + N_WS + n_switch
+
+
+def work_buffers(ny, nz, n_switch):
+    """The float and integer buffers a kernel's address form lays its Work out in (work_views; docs/model.md §8)."""
+    return np.empty(work_floats(ny, nz, n_switch)), np.empty(N_IWORK, dtype=np.int64)
 
 
 @njit(cache=True, inline="always")
-def run_model(model):
-    """The model tuple of the step loops: (sp, mp, cp, ip) and the rhs scratch (body.N_WS floats)."""
-    return (model[0], model[1], model[2], model[3], np.zeros(N_WS))
+def work_views(fbuf, ibuf, y_io, z_io, n_switch):
+    """(Work, rhs scratch) as views of fbuf and ibuf: copies of the initial state, zeroed derivatives, diagnostics,
+    counters and scratch, the rest unset (docs/model.md §8). Inlined: reference-counted only in a kernel that is."""
+    ny, nz = y_io.size, z_io.size
+    a = 2 * ny + 2 * nz
+    b = a + 8 * ny + 3 * NW + NM * 5 + 3 + N_WS          # fbuf[a:b] is zeroed, the rest is only written before read
+    for i in range(a, b):
+        fbuf[i] = 0.0
+    for i in range(ibuf.size):
+        ibuf[i] = 0
+    y, y1, z, z_new = fbuf[:ny], fbuf[ny:2 * ny], fbuf[2 * ny:2 * ny + nz], fbuf[2 * ny + nz:a]
+    # y1 starts as a copy of y: Heun writes it only inside its ranges (module docstring)
+    for i in range(ny):
+        y[i] = y_io[i]
+        y1[i] = y_io[i]
+    for i in range(nz):
+        z[i] = z_io[i]
+        z_new[i] = z_io[i]
+    k = fbuf[a:a + 7 * ny].reshape((7, ny))
+    c = a + 7 * ny
+    # rhs may leave CE-specific w slots unwritten: the diagnostics start at 0
+    w0, w1, wt = fbuf[c:c + NW], fbuf[c + NW:c + 2 * NW], fbuf[c + 2 * NW:c + 3 * NW]
+    c += 3 * NW
+    jd, jc = fbuf[c:c + ny], fbuf[c + ny:c + ny + NM * 5].reshape((NM, 5))
+    c += ny + NM * 5
+    clk, ws = fbuf[c:c + 3], fbuf[c + 3:c + 3 + N_WS]
+    ys, ytmp = fbuf[b:b + ny], fbuf[b + ny:b + 2 * ny]
+    cont = fbuf[b + 2 * ny:b + 7 * ny].reshape((5, ny))
+    stim = fbuf[b + 7 * ny:b + 7 * ny + n_switch]
+    cnt, rng = ibuf[:7], ibuf[7:].reshape((2, MAX_DY_RANGES, 2))
+    return Work(y, y1, z, z_new, k, ys, ytmp, cont, w0, w1, wt, stim, jd, jc, cnt, clk, rng), ws
+
+
+@njit(cache=True, inline="always")
+def new_work(model, y_io, z_io, n_switch):
+    """(the step loops' model tuple (sp, mp, cp, ip, rhs scratch), Work) in new buffers (the INTEGRATOR_SIG kernels)."""
+    wk, ws = work_views(np.empty(work_floats(y_io.size, z_io.size, n_switch)),
+                        np.empty(N_IWORK, dtype=np.int64), y_io, z_io, n_switch)
+    return (model[0], model[1], model[2], model[3], ws), wk
 
 
 INTEGRATOR_SIG = types.int64(RHS_TYPE, ADVANCE_TYPE, MODEL, V, V, V, V, V, IV, M2, M2, V)
@@ -408,11 +446,10 @@ def run_finish(y, z, y_out, z_out, w0, opts, iopts, rec, cnt, clk, info):
     return cnt[C_STATUS]
 
 
-@njit(cache=True, **NO_REFCOUNT)
+@njit(cache=True, inline="always")       # once per kernel, inside it (docs/model.md §8)
 def heun_steps(rhs, advance, model, wk, y_io, z_io, t_switch, stim0, opts, iopts, rec, snap, info, ranged):
     """Heun's step loop on the buffers wk (allocates nothing); with ranged (a compile-time constant: two kernels) over
     the ranges the rhs reports ([0, ny) when it reports none)."""
-    literally(ranged)
     dt, t_max = opts[O_DT], opts[O_T_MAX]
     nd = 1.0 / dt
     inv_dt = round(nd) if abs(nd - round(nd)) < 1e-9 * nd else 0.0
@@ -510,15 +547,15 @@ def heun_steps(rhs, advance, model, wk, y_io, z_io, t_switch, stim0, opts, iopts
 @njit(cache=True)               # compiled for INTEGRATOR_SIG on first use (Method.compiled)
 def heun(rhs, advance, model, y_io, z_io, t_switch, stim0, opts, iopts, rec, snap, info):
     """Integrate with Heun's method over all states (see module docstring); returns the status code."""
-    return heun_steps(rhs, advance, run_model(model), new_work(y_io, z_io, t_switch.size), y_io, z_io, t_switch, stim0,
-                      opts, iopts, rec, snap, info, False)
+    m, wk = new_work(model, y_io, z_io, t_switch.size)
+    return heun_steps(rhs, advance, m, wk, y_io, z_io, t_switch, stim0, opts, iopts, rec, snap, info, False)
 
 
 @njit(cache=True)               # compiled for INTEGRATOR_SIG on first use (Method.compiled)
 def heun_ranged(rhs, advance, model, y_io, z_io, t_switch, stim0, opts, iopts, rec, snap, info):
     """Integrate with Heun's method over the ranges the rhs reports (see module docstring); returns the status code."""
-    return heun_steps(rhs, advance, run_model(model), new_work(y_io, z_io, t_switch.size), y_io, z_io, t_switch, stim0,
-                      opts, iopts, rec, snap, info, True)
+    m, wk = new_work(model, y_io, z_io, t_switch.size)
+    return heun_steps(rhs, advance, m, wk, y_io, z_io, t_switch, stim0, opts, iopts, rec, snap, info, True)
 
 
 # Dormand-Prince 5(4) tableau
@@ -806,7 +843,7 @@ def locate_event_w(kind, rhs, model, t0, h, g0, g1, y, z, stim, k, jd, jc, n_blo
     return b
 
 
-@njit(cache=True, **NO_REFCOUNT)
+@njit(cache=True, inline="always")       # once per kernel, inside it (docs/model.md §8)
 def dopri5_steps(rhs, advance, model, wk, y_io, z_io, t_switch, stim0, opts, iopts, rec, snap, info):
     """The Dormand-Prince step loop on the buffers wk, with the stiff-phase W step (docs/model.md §8; allocates nothing)."""
     t_max, rtol, atol = opts[O_T_MAX], opts[O_RTOL], opts[O_ATOL]
@@ -975,8 +1012,8 @@ def dopri5_steps(rhs, advance, model, wk, y_io, z_io, t_switch, stim0, opts, iop
 @njit(cache=True)               # compiled for INTEGRATOR_SIG on first use (Method.compiled)
 def dopri5(rhs, advance, model, y_io, z_io, t_switch, stim0, opts, iopts, rec, snap, info):
     """Integrate with adaptive Dormand-Prince 5(4) (see module docstring); returns the status code."""
-    return dopri5_steps(rhs, advance, run_model(model), new_work(y_io, z_io, t_switch.size), y_io, z_io, t_switch,
-                        stim0, opts, iopts, rec, snap, info)
+    m, wk = new_work(model, y_io, z_io, t_switch.size)
+    return dopri5_steps(rhs, advance, m, wk, y_io, z_io, t_switch, stim0, opts, iopts, rec, snap, info)
 
 
 def first_class(fn, sig):
@@ -1010,30 +1047,33 @@ def function_at(fnty):
 
 rhs_at = function_at(RHS_TYPE)
 advance_at = function_at(ADVANCE_TYPE)
-# a kernel with rhs and advance given as the addresses of their C wrappers (first_class(...).address): what the
-# Simulator calls after its first run, which went through the type-checking dispatcher of the kernel itself (§8)
-ADDRESS_SIG = types.int64(types.int64, types.int64, *INTEGRATOR_SIG.args[2:])
+# a kernel with rhs and advance given as the addresses of their C wrappers (first_class(...).address) and its Work in
+# the caller's buffers (work_buffers): what the Simulator calls, the first run through the type-checking dispatcher (§8)
+ADDRESS_SIG = types.int64(types.int64, types.int64, *INTEGRATOR_SIG.args[2:], V, IV)
 
 
-@njit(cache=True)
-def heun_at(rhs, advance, model, y_io, z_io, t_switch, stim0, opts, iopts, rec, snap, info):
-    """heun with rhs and advance at the addresses of their C wrappers (ADDRESS_SIG); calls the step loop, not heun."""
-    return heun_steps(rhs_at(rhs), advance_at(advance), run_model(model), new_work(y_io, z_io, t_switch.size), y_io,
-                      z_io, t_switch, stim0, opts, iopts, rec, snap, info, False)
+@njit(cache=True, **NO_REFCOUNT)
+def heun_at(rhs, advance, model, y_io, z_io, t_switch, stim0, opts, iopts, rec, snap, info, fbuf, ibuf):
+    """heun with rhs and advance at the addresses of their C wrappers, its Work in fbuf and ibuf (ADDRESS_SIG, §8)."""
+    wk, ws = work_views(fbuf, ibuf, y_io, z_io, t_switch.size)
+    return heun_steps(rhs_at(rhs), advance_at(advance), (model[0], model[1], model[2], model[3], ws), wk, y_io, z_io,
+                      t_switch, stim0, opts, iopts, rec, snap, info, False)
 
 
-@njit(cache=True)
-def heun_ranged_at(rhs, advance, model, y_io, z_io, t_switch, stim0, opts, iopts, rec, snap, info):
-    """heun_ranged with rhs and advance at the addresses of their C wrappers (ADDRESS_SIG); calls the step loop."""
-    return heun_steps(rhs_at(rhs), advance_at(advance), run_model(model), new_work(y_io, z_io, t_switch.size), y_io,
-                      z_io, t_switch, stim0, opts, iopts, rec, snap, info, True)
+@njit(cache=True, **NO_REFCOUNT)
+def heun_ranged_at(rhs, advance, model, y_io, z_io, t_switch, stim0, opts, iopts, rec, snap, info, fbuf, ibuf):
+    """heun_ranged with rhs and advance at the addresses of their C wrappers, its Work in fbuf and ibuf (§8)."""
+    wk, ws = work_views(fbuf, ibuf, y_io, z_io, t_switch.size)
+    return heun_steps(rhs_at(rhs), advance_at(advance), (model[0], model[1], model[2], model[3], ws), wk, y_io, z_io,
+                      t_switch, stim0, opts, iopts, rec, snap, info, True)
 
 
-@njit(cache=True)
-def dopri5_at(rhs, advance, model, y_io, z_io, t_switch, stim0, opts, iopts, rec, snap, info):
-    """dopri5 with rhs and advance at the addresses of their C wrappers (ADDRESS_SIG); calls the step loop, not dopri5."""
-    return dopri5_steps(rhs_at(rhs), advance_at(advance), run_model(model), new_work(y_io, z_io, t_switch.size), y_io,
-                        z_io, t_switch, stim0, opts, iopts, rec, snap, info)
+@njit(cache=True, **NO_REFCOUNT)
+def dopri5_at(rhs, advance, model, y_io, z_io, t_switch, stim0, opts, iopts, rec, snap, info, fbuf, ibuf):
+    """dopri5 with rhs and advance at the addresses of their C wrappers, its Work in fbuf and ibuf (ADDRESS_SIG, §8)."""
+    wk, ws = work_views(fbuf, ibuf, y_io, z_io, t_switch.size)
+    return dopri5_steps(rhs_at(rhs), advance_at(advance), (model[0], model[1], model[2], model[3], ws), wk, y_io, z_io,
+                        t_switch, stim0, opts, iopts, rec, snap, info)
 
 
 ADDRESS_KERNELS = {"heun": heun_at, "heun_ranged": heun_ranged_at, "dopri5": dopri5_at}
