@@ -9,6 +9,7 @@ the helpers are forceinline=True (LLVM alwaysinline, typed once), so a kernel's 
 """
 import math
 
+import numpy as np
 from numba import njit
 
 from ..model import (
@@ -60,7 +61,7 @@ def mtc_springs(lmtc, lce, mp, ip, m):
 @njit(cache=True)
 def active_state(y, lcerel, mp, ip, w):
     """q per muscle from gamma (Lemaire or Hatze, docs/model.md §5; Hatze needs lcerel); stored in w."""
-    active_state_into(y, lcerel, mp, ip, w)
+    active_state_into(y, lcerel, mp, ip, w, np.int64(0))   # the type compose_jump passes: one compile
     return w[W_Q:W_Q + NM].copy()
 
 
@@ -202,7 +203,7 @@ def compose_jump(muscle_lcerel, muscle_rhs, t, y, z, stim, sp, mp, cp, ip, dy, w
     mtc_kinematics_ws(y, mp, ws)
     for m in range(NM):
         ws[WS_LCEREL + m] = muscle_lcerel(m, y, z, mp, cp)
-    active_state_into(y, ws, mp, ip, w, WS_LCEREL)
+    active_state_into(y, ws, mp, ip, w, np.int64(WS_LCEREL))   # np.int64: one compile, not one per literal
     for m in range(NM):
         ws[WS_FSE + m] = muscle_rhs(m, t, y, z, ws[WS_LMTC + m], ws[WS_VMTC + m], w[W_Q + m], mp, cp, ip, dy, w)
     activation_rates(y, stim, mp, ip, dy, w)

@@ -243,7 +243,7 @@ def sweep_at(n_old, n_new, off, j0, j1, ja, jb, kb, dx, s0, s1, a0, a1, h, max_t
     m0 = 0.0
     m1 = 0.0
     if jl >= j0:
-        fac, rat, q = tail_factors(kb + jl, -1, dx, s0, ds, h, g1, g2, g3, eps)
+        fac, rat, q = tail_factors(kb + jl, np.int64(-1), dx, s0, ds, h, g1, g2, g3, eps)
         for j in range(jl, j0 - 1, -1):
             n = flush(n_old[off + j] * fac) if ja <= j <= jb else 0.0
             fac *= rat
@@ -252,7 +252,7 @@ def sweep_at(n_old, n_new, off, j0, j1, ja, jb, kb, dx, s0, s1, a0, a1, h, max_t
             m0 += n
             m1 += (kb + j) * dx * n
     if jr <= j1:
-        fac, rat, q = tail_factors(kb + jr, 1, dx, s0, ds, h, g1, g2, g3, eps)
+        fac, rat, q = tail_factors(kb + jr, np.int64(1), dx, s0, ds, h, g1, g2, g3, eps)
         for j in range(jr, j1 + 1):
             n = flush(n_old[off + j] * fac) if ja <= j <= jb else 0.0
             fac *= rat
@@ -389,7 +389,7 @@ def muscle_advance(m, t0, t1, z, z_new, lmtc, q1, mp, cp, ip):
     A, B = ce_force_coefficients(kf, sf, lce_opt, lce_init, z[b + H_M0] + h * (a_mid * z[b + H_F0] - z[b + H_L0]),
                                  z[b + H_M1] + h * (a_mid * z[b + H_F1] - z[b + H_L1]))
     lce1 = solve_lce_closed(lmtc, A, B, lse0, kse, lpe0, kpe, lce0, z[b + H_LSE])
-    j0 = j1 = 0
+    j0 = j1 = np.int64(0)      # not the literal 0, which the first typing pass would compile end_sums for (§8.1)
     for it in range(1 + int(cp[CP_NCORR])):
         s1 = sf * (lce1 - lce_init) / lce_opt
         a1 = q1 * force_length(lce1 / lce_opt, mp[m, P.MP_WIDTH], ip[P.IP_FL], mp[m, P.MP_FL_FLOOR])

@@ -61,11 +61,11 @@ from .layout import (
     NO_REFCOUNT,
     NW,
     RHS_TYPE,
-    ST_LCEREL_OUT,
-    ST_NON_FINITE,
-    ST_OK,
-    ST_STEP_CAP,
-    ST_T_MAX,
+    ST_LCEREL_OUT as _ST_LCEREL_OUT,
+    ST_NON_FINITE as _ST_NON_FINITE,
+    ST_OK as _ST_OK,
+    ST_STEP_CAP as _ST_STEP_CAP,
+    ST_T_MAX as _ST_T_MAX,
     W_COMVY,
     W_COMY,
     W_FY,
@@ -76,6 +76,10 @@ from .layout import (
     Layout,
     V,
 )
+
+# the stop statuses as np.int64, not int: a helper called with a literal int compiles once per value (§8.1)
+ST_LCEREL_OUT, ST_NON_FINITE, ST_OK, ST_STEP_CAP, ST_T_MAX = (np.int64(s) for s in (
+    _ST_LCEREL_OUT, _ST_NON_FINITE, _ST_OK, _ST_STEP_CAP, _ST_T_MAX))
 
 # the integrators' vectors, each from one list of fields (docs/model.md §8)
 OPTS = Layout("opts", [(f, 1) for f in ("dt", "t_max", "record_dt", "lcerel_min", "lcerel_max", "motion", "rtol", "atol",
@@ -365,7 +369,7 @@ def run_start(rhs, model, y, z, stim, opts, iopts, rec, snap, k1, w0, cnt, clk):
     cnt[C_RHS] = 1
     rec_dt, max_rec, t_off = opts[O_RECORD_DT], iopts[IO_MAX_REC], opts[O_T_OFF]
     if rec_dt > 0.0 and max_rec > 0:
-        record_row(rec, 0, 0.0, y, w0)
+        record_row(rec, np.int64(0), 0.0, y, w0)   # np.int64: as in the loops, not the literal 0
         cnt[C_REC] = 1
         # a start at rest held until t_off: its rows (absolute time k rec_dt < t_off) are the start itself
         while cnt[C_REC] < max_rec and cnt[C_REC] * rec_dt < t_off - 1e-9 * rec_dt:
@@ -623,7 +627,7 @@ def locate_event(kind, rhs, model, t0, h, g0, g1, cont, z, stim, ytmp, dy, w, op
     """Illinois root of the event function on the dense output in (t0, t0 + h]; returns theta (|dt| < 1e-10 s)."""
     a, b = 0.0, 1.0
     ga, gb = g0, g1
-    side = 0
+    side = np.int64(0)         # not the literal 0, which its first typing pass compiles illinois_bracket for
     theta = 1.0
     for _ in range(200):
         theta = illinois_theta(a, b, ga, gb)
@@ -831,7 +835,7 @@ def locate_event_w(kind, rhs, model, t0, h, g0, g1, y, z, stim, k, jd, jc, n_blo
     """
     a, b = 0.0, 1.0
     ga, gb = g0, g1
-    side = 0
+    side = np.int64(0)         # not the literal 0, which its first typing pass compiles illinois_bracket for
     theta = 1.0
     for _ in range(200):
         theta = illinois_theta(a, b, ga, gb)
