@@ -552,14 +552,14 @@ def heun_steps(rhs, advance, model, wk, y_io, z_io, t_switch, stim0, opts, iopts
 def heun(rhs, advance, model, y_io, z_io, t_switch, stim0, opts, iopts, rec, snap, info):
     """Integrate with Heun's method over all states (see module docstring); returns the status code."""
     m, wk = new_work(model, y_io, z_io, t_switch.size)
-    return heun_steps(rhs, advance, m, wk, y_io, z_io, t_switch, stim0, opts, iopts, rec, snap, info, False)
+    return heun_steps(rhs, advance, m, wk, y_io, z_io, t_switch, stim0, opts, iopts, rec, snap, info, np.bool_(False))
 
 
 @njit(cache=True)               # compiled for INTEGRATOR_SIG on first use (Method.compiled)
 def heun_ranged(rhs, advance, model, y_io, z_io, t_switch, stim0, opts, iopts, rec, snap, info):
     """Integrate with Heun's method over the ranges the rhs reports (see module docstring); returns the status code."""
     m, wk = new_work(model, y_io, z_io, t_switch.size)
-    return heun_steps(rhs, advance, m, wk, y_io, z_io, t_switch, stim0, opts, iopts, rec, snap, info, True)
+    return heun_steps(rhs, advance, m, wk, y_io, z_io, t_switch, stim0, opts, iopts, rec, snap, info, np.bool_(True))
 
 
 # Dormand-Prince 5(4) tableau
@@ -1061,7 +1061,7 @@ def heun_at(rhs, advance, model, y_io, z_io, t_switch, stim0, opts, iopts, rec, 
     """heun with rhs and advance at the addresses of their C wrappers, its Work in fbuf and ibuf (ADDRESS_SIG, §8)."""
     wk, ws = work_views(fbuf, ibuf, y_io, z_io, t_switch.size)
     return heun_steps(rhs_at(rhs), advance_at(advance), (model[0], model[1], model[2], model[3], ws), wk, y_io, z_io,
-                      t_switch, stim0, opts, iopts, rec, snap, info, False)
+                      t_switch, stim0, opts, iopts, rec, snap, info, np.bool_(False))
 
 
 @njit(cache=True, **NO_REFCOUNT)
@@ -1069,7 +1069,7 @@ def heun_ranged_at(rhs, advance, model, y_io, z_io, t_switch, stim0, opts, iopts
     """heun_ranged with rhs and advance at the addresses of their C wrappers, its Work in fbuf and ibuf (§8)."""
     wk, ws = work_views(fbuf, ibuf, y_io, z_io, t_switch.size)
     return heun_steps(rhs_at(rhs), advance_at(advance), (model[0], model[1], model[2], model[3], ws), wk, y_io, z_io,
-                      t_switch, stim0, opts, iopts, rec, snap, info, True)
+                      t_switch, stim0, opts, iopts, rec, snap, info, np.bool_(True))
 
 
 @njit(cache=True, **NO_REFCOUNT)
