@@ -21,7 +21,6 @@ from ..model import (
     params as P,
 )
 from ..model.hill import force_length
-from ..model.jit import INTERNAL
 from ..model.tendon import spring_force
 from ..simulate import ce_hill, ce_huxley, ce_huxley_dm, ce_huxley_fast
 from ..simulate.layout import N_SHARED, NM, NW, W_FCE, W_LCEREL, W_VCEREL, Y_CE
@@ -33,7 +32,7 @@ FH = 4
 OUT = ("lcerel", "vcerel", "fce")
 
 
-@njit(cache=True, **INTERNAL)
+@njit(cache=True)
 def unpack(fcp):
     """(m, mp, ip, cp) from the packed fibre parameter vector."""
     a = FH
@@ -45,7 +44,7 @@ def unpack(fcp):
     return int(fcp[FH_M]), mp, ip, fcp[b + P.NIP:]          # a view: the rhs only reads cp (huxley-dm: 6.9 MB)
 
 
-@njit(cache=True, **INTERNAL)
+@njit(cache=True)
 def _out(w, m, fmax, out):
     """lcerel, vcerel, F_CE/Fmax of muscle m from w."""
     out[0] = w[W_LCEREL + m]

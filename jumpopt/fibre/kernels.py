@@ -18,7 +18,6 @@ from ..model import (
     biophysical as B,
     numba_cache,  # noqa: F401  (before any cached @njit; docs/model.md §8)
 )
-from ..model.jit import INTERNAL
 from .ce import CP_CONSERVING
 
 I_STATUS, I_STEPS, I_REJECTED, I_RHS, I_ROWS, I_MAX_NON_NTOT, I_MIN_NON_Q0, I_WMAX = range(8)
@@ -29,7 +28,7 @@ D_ROS = 1.0 / (2.0 + math.sqrt(2.0))
 E32 = 6.0 + math.sqrt(2.0)
 
 
-@njit(cache=True, **INTERNAL)
+@njit(cache=True)
 def lu_factor(a, piv):
     """In-place LU with partial pivoting of a small dense matrix."""
     n = a.shape[0]
@@ -50,7 +49,7 @@ def lu_factor(a, piv):
                 a[i, j] -= a[i, k] * a[k, j]
 
 
-@njit(cache=True, **INTERNAL)
+@njit(cache=True)
 def lu_solve(a, piv, b):
     """Solve in place with the factors of lu_factor."""
     n = a.shape[0]
@@ -67,7 +66,7 @@ def lu_solve(a, piv, b):
         b[i] /= a[i, i]
 
 
-@njit(cache=True, **INTERNAL)
+@njit(cache=True)
 def put_row(rec, k, t, l, v, force, out):
     """Store one trajectory row."""
     rec[k, 0], rec[k, 1], rec[k, 2], rec[k, 3] = t, l, v, force
@@ -192,7 +191,7 @@ def ros23(rhs, y0, tb, lb, drive, cp, nout, rtol, atol, hmax, max_steps, rec, in
 # ---------------------------------------------------------------------------------------------------
 # full distribution (B.3 with D.1-D.4)
 
-@njit(cache=True, **INTERNAL)
+@njit(cache=True)
 def bins_update(n_old, n_new, k_lo, k_hi, x_lo, dx, s_mid, a_bar, dt, f, w, k11, k12, k21, k22):
     """Exact exponential update of bins k_lo..k_hi for frozen source a_bar and rates at x = x0 + s_mid (D.3)."""
     for k in range(k_lo, k_hi + 1):
@@ -206,7 +205,7 @@ def bins_update(n_old, n_new, k_lo, k_hi, x_lo, dx, s_mid, a_bar, dt, f, w, k11,
             n_new[k] = 0.0
 
 
-@njit(cache=True, **INTERNAL)
+@njit(cache=True)
 def bin_moments(n, k_lo, k_hi, x_lo, dx, s, ps):
     """(Q0, Q1, Q2, fa): sums over the window times dx at x = x0 + s; fa = sum (x0 + ps) n dx."""
     q0 = 0.0

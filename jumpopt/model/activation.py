@@ -9,7 +9,6 @@ import math
 from numba import njit
 
 from . import numba_cache  # noqa: F401  (before any cached @njit; docs/model.md §8)
-from .jit import INTERNAL
 
 
 @njit(cache=True)
@@ -33,7 +32,7 @@ def lemaire_gamma_from_q(q, k, n):
     return k * (q / (1.0 + k ** n - q)) ** (1.0 / n)
 
 
-@njit(cache=True, **INTERNAL)
+@njit(cache=True)
 def hatze_dgamma(stim, gamma, rm, c):
     """dgamma/dt = rm (c STIM - gamma) (mol/l/s), docs/model.md §5."""
     return rm * (c * stim - gamma)

@@ -19,7 +19,6 @@ from numba import njit
 
 from ..errors import ConfigError
 from . import numba_cache  # noqa: F401  (before any cached @njit; docs/model.md §8)
-from .jit import INTERNAL
 
 # parameter vector (the tutorial's names; docs/model.md §13.1). Order is the layout of the array `bp`.
 PARAM_NAMES = ("f", "w", "k11", "k12", "k21", "k22", "J1", "J2", "JF", "kon", "koff", "kcoop", "kse", "kse0",
@@ -93,13 +92,13 @@ def detachment(x, k11, k12, k21, k22):
 # ---------------------------------------------------------------------------------------------------
 # thin filament (B.4)
 
-@njit(cache=True, **INTERNAL)
+@njit(cache=True)
 def overlap(L, gamma):
     """N_overlap(L) = max(1 - (L / (0.5 gamma_L))^2, 1e-5) at the cross-bridge length L (h) (docs/model.md §13.3)."""
     return max(1.0 - (L / (0.5 * gamma)) ** 2, OVERLAP_MIN)
 
 
-@njit(cache=True, **INTERNAL)
+@njit(cache=True)
 def n_total(act, n_overlap):
     """N_tot = max(act N_overlap, 1e-6): the sites that can be switched on."""
     return max(act * n_overlap, NTOT_MIN)
@@ -181,7 +180,7 @@ def branch_loss(q0, p, var, k1, k2):
     return e, e * m, e * (m * m + var)
 
 
-@njit(cache=True, **INTERNAL)
+@njit(cache=True)
 def dm_rates(non, q0, q1, q2, drx, f, w, k11, k12, k21, k22):
     """Isometric moment rates (dQ0, dQ1, dQ2)/dt of the Gaussian closure (Zahalak 1981; docs/model.md §13.5)."""
     p = q1 / max(q0, Q_EPS)
@@ -195,31 +194,31 @@ def dm_rates(non, q0, q1, q2, drx, f, w, k11, k12, k21, k22):
 # ---------------------------------------------------------------------------------------------------
 # elements and length constraint (B.7)
 
-@njit(cache=True, **INTERNAL)
+@njit(cache=True)
 def series_force(dls, kse, kse0):
     """F_S = kse0 (exp(kse dL_S) - 1) (XB): the myofilament series element at stretch dL_S (h)."""
     return kse0 * (math.exp(min(kse * dls, 700.0)) - 1.0)
 
 
-@njit(cache=True, **INTERNAL)
+@njit(cache=True)
 def series_stiffness(fxb, kse, kse0):
     """k_S = kse (F + kse0) (XB/h) at force F, floored at 1e-12 kse kse0 (docs/model.md §13.6)."""
     return kse * max(fxb + kse0, 1e-12 * kse0)
 
 
-@njit(cache=True, **INTERNAL)
+@njit(cache=True)
 def passive_force(lmtc, kpe, fpe0):
     """F_pas = kpe max(lmtc, 0) + Fpe0 (F0), lmtc in h from the reference length."""
     return kpe * max(lmtc, 0.0) + fpe0
 
 
-@njit(cache=True, **INTERNAL)
+@njit(cache=True)
 def length_rate(vmtc, fdot_iso, q0, kS, kP, kT):
     """dL/dt (h/s) from dF_XB/dt = dF_S/dt and dF_XB/dt + dF_P/dt = dF_T/dt (cos alpha = 1; docs/model.md §13.6)."""
     return (vmtc * kS * kT - (kS + kP + kT) * fdot_iso) / (kS * kT + kS * (q0 + kP) + kP * q0 + kT * q0)
 
 
-@njit(cache=True, **INTERNAL)
+@njit(cache=True)
 def length_residual(L, lmtc, fa, q0, kse, kse0, kP, kT):
     """g(L) = L_f - L - dL_S(F) with F = fa + Q0 L and L_f from the tendon balance; decreasing in L (§13.6)."""
     fxb = fa + q0 * L
@@ -230,7 +229,7 @@ def length_residual(L, lmtc, fa, q0, kse, kse0, kP, kT):
     return g, dg
 
 
-@njit(cache=True, **INTERNAL)
+@njit(cache=True)
 def solve_length(lmtc, fa, q0, kse, kse0, kP, kT, guess):
     """Cross-bridge length L (h) with F_XB(L) = F_S(L_f - L) and k_T (lmtc - L_f) = F_XB + k_P L_f (Newton)."""
     L = guess
@@ -251,7 +250,7 @@ def solve_length(lmtc, fa, q0, kse, kse0, kP, kT, guess):
     return L
 
 
-@njit(cache=True, **INTERNAL)
+@njit(cache=True)
 def length_rate_pennated(vmtc, fdot_iso, q0, kS, kP, kT, cos_a):
     """dL/dt (h/s) of the length constraint with pennation cos alpha (crossbridge B.7; docs/model.md §13.6, §15.4).
 

@@ -8,7 +8,7 @@ import numpy as np
 from numba import njit
 
 from . import numba_cache  # noqa: F401  (before any cached @njit; docs/model.md §8)
-from .jit import INTERNAL, NO_REFCOUNT
+from .jit import NO_REFCOUNT
 from .params import MP_A0, MP_A1, MP_A2
 
 
@@ -36,7 +36,7 @@ def mtc_kinematics(phi, phid, mp):
     return lmtc, vmtc, r
 
 
-@njit(cache=True, forceinline=True, **INTERNAL, **NO_REFCOUNT)
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def mtc_kinematics_into(phi, phid, mp, lmtc, vmtc, r):
     """mtc_kinematics written into lmtc, vmtc (n) and r (3 x n) (no allocation)."""
     n = mp.shape[0]

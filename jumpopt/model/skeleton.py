@@ -10,7 +10,6 @@ import numpy as np
 from numba import njit
 
 from . import numba_cache  # noqa: F401  (before any cached @njit; docs/model.md §8)
-from .jit import INTERNAL
 
 
 @njit(cache=True)
@@ -46,7 +45,7 @@ def segment_com_velocity(phi, phid, a):
     return v
 
 
-@njit(cache=True, **INTERNAL)
+@njit(cache=True)
 def joint_positions(phi, l):
     """Toe, ankle, knee, hip and head-end positions (5x2, m)."""
     p = np.zeros((5, 2))
@@ -69,7 +68,7 @@ def inertia_coefficients(a, m):
     return K, G
 
 
-@njit(cache=True, **INTERNAL)
+@njit(cache=True)
 def mass_matrix(c, s, K, inertia):
     """M_jk = K_jk cos(phi_j - phi_k) + I_j delta_jk (kg m^2); c, s = cos, sin of phi, docs/model.md §2."""
     mm = np.empty((4, 4))
@@ -77,7 +76,7 @@ def mass_matrix(c, s, K, inertia):
     return mm
 
 
-@njit(cache=True, **INTERNAL)
+@njit(cache=True)
 def mass_matrix_into(c, s, K, inertia, mm):
     """mass_matrix written into mm (4 x 4)."""
     for j in range(4):
@@ -86,7 +85,7 @@ def mass_matrix_into(c, s, K, inertia, mm):
         mm[j, j] += inertia[j]
 
 
-@njit(cache=True, **INTERNAL)
+@njit(cache=True)
 def velocity_forces(c, s, phid, K):
     """c_j = sum_k K_jk sin(phi_k - phi_j) phid_k^2 (N m), docs/model.md §2."""
     out = np.empty(4)
@@ -94,7 +93,7 @@ def velocity_forces(c, s, phid, K):
     return out
 
 
-@njit(cache=True, **INTERNAL)
+@njit(cache=True)
 def velocity_forces_into(c, s, phid, K, out):
     """velocity_forces written into out (4)."""
     for j in range(4):
@@ -115,7 +114,7 @@ def segment_accelerations(c, s, phid, joint_moments, K, G, inertia, g):
     return out
 
 
-@njit(cache=True, **INTERNAL)
+@njit(cache=True)
 def segment_accelerations_into(c, s, phid, joint_moments, K, G, inertia, g, work, out):
     """segment_accelerations written into out (4), with work (36 floats) as scratch (no allocation)."""
     b = work[0:4]
@@ -136,7 +135,7 @@ def com_kinematics(c, s, phid, phidd, G, mtot):
     return out
 
 
-@njit(cache=True, **INTERNAL)
+@njit(cache=True)
 def com_kinematics_into(c, s, phid, phidd, G, mtot, out):
     """com_kinematics written into out (6)."""
     for i in range(6):
@@ -167,7 +166,7 @@ def com_state(phi, phid, a, m):
     return out / mtot
 
 
-@njit(cache=True, **INTERNAL)
+@njit(cache=True)
 def heel_moment(phi1, phid1, heel_angle, stiffness, damping):
     """Heel-floor moment on the feet (N m): -k (phi1 - heel_angle) - c phid1 while phi1 > heel_angle; docs/model.md §2."""
     pen = phi1 - heel_angle
@@ -225,7 +224,7 @@ def newton_euler(phi, phid, joint_moments, l, d, m, inertia, g):
     return sol[8:], sol[:8].reshape(4, 2)
 
 
-@njit(cache=True, **INTERNAL)
+@njit(cache=True)
 def solve_spd4(mm, b):
     """Solve the 4x4 symmetric positive definite system mm x = b by Cholesky (no LAPACK call)."""
     lo = np.zeros((4, 4))
@@ -234,7 +233,7 @@ def solve_spd4(mm, b):
     return x
 
 
-@njit(cache=True, **INTERNAL)
+@njit(cache=True)
 def solve_spd4_into(mm, b, L, x):
     """solve_spd4 into x (4), with L (4 x 4) as scratch for the Cholesky factor."""
     for j in range(4):

@@ -6,7 +6,6 @@ Lengths in m, forces in N, stiffness coefficients in N/m^2.
 from numba import njit
 
 from . import numba_cache  # noqa: F401  (before any cached @njit; docs/model.md §8)
-from .jit import INTERNAL
 
 
 @njit(cache=True)
@@ -16,7 +15,7 @@ def spring_force(length, slack, k):
     return k * ext * ext if ext > 0.0 else 0.0
 
 
-@njit(cache=True, **INTERNAL)
+@njit(cache=True)
 def spring_stiffness(length, slack, k):
     """dF/dlength = 2 k (length - slack) above slack, else 0 (N/m)."""
     ext = length - slack

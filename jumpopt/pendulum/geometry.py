@@ -17,7 +17,6 @@ from numba import njit
 
 from ..errors import ConfigError
 from ..model import numba_cache  # noqa: F401  (before any cached @njit; docs/model.md §8)
-from ..model.jit import INTERNAL
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "pendulum_leg.toml"
 MUSCLES = ("bifemlh", "bifemsh", "rect_fem", "vas_int", "med_gas")
@@ -113,7 +112,7 @@ def coupler(gp, s, theta):
     return y + gp[G_SCAL + B_OFF + s], y1, y2
 
 
-@njit(cache=True, **INTERNAL)
+@njit(cache=True)
 def rot(ang, x, y):
     """R(ang) (x, y): rotation about z."""
     c, s = math.cos(ang), math.sin(ang)
@@ -171,7 +170,7 @@ def mass_gravity(gp, theta):
     return M, M1, G
 
 
-@njit(cache=True, **INTERNAL)
+@njit(cache=True)
 def path_point(gp, k, theta, kx, ky, k1x, k1y):
     """Ground position (x, y, z) and d(x, y)/dtheta of path point row k of the path block."""
     q = G_SCAL
@@ -206,7 +205,7 @@ def muscle_path(gp, m, theta):
     return muscle_path_at(gp, m, theta, kx, ky, k1x, k1y)
 
 
-@njit(cache=True, **INTERNAL)
+@njit(cache=True)
 def muscle_path_at(gp, m, theta, kx, ky, k1x, k1y):
     """muscle_path with the tibia origin K and dK/dtheta already evaluated at theta."""
     l = 0.0

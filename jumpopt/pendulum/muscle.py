@@ -16,7 +16,6 @@ from ..model import (
     biophysical as B,
     numba_cache,  # noqa: F401  (before any cached @njit; docs/model.md §8)
 )
-from ..model.jit import INTERNAL
 
 MP_FMAX, MP_LMO, MP_LTS, MP_ALPHA0, MP_VMAX = range(5)
 NMPAR = 5
@@ -41,13 +40,13 @@ def force_length(lm):
     return s
 
 
-@njit(cache=True, **INTERNAL)
+@njit(cache=True)
 def passive_force(lm):
     """F_pe(l~M) = (exp(kpe (l - 1)/e0) - exp(kpe (0.2 - 1)/e0)) / (exp(kpe) - 1), Fmax units (§15.4)."""
     return (math.exp(KPE * (lm - 1.0) / E0) - math.exp(KPE * (0.2 - 1.0) / E0)) / (math.exp(KPE) - 1.0)
 
 
-@njit(cache=True, **INTERNAL)
+@njit(cache=True)
 def passive_stiffness(lm):
     """dF_pe/dl~M (Fmax per lMo)."""
     return KPE / (E0 * (math.exp(KPE) - 1.0)) * math.exp(KPE * (lm - 1.0) / E0)
@@ -69,7 +68,7 @@ def ce_force(fse, lm, cos_a):
     return max(max(fse, 0.0) / cos_a - passive_force(lm), 0.0)
 
 
-@njit(cache=True, **INTERNAL)
+@njit(cache=True)
 def degroote_velocity(fv):
     """Inverse De Groote 2016 force-velocity: v~ = (sinh((F~v - e4)/e1) - e3)/e2, capped at 1 (vmax units)."""
     e1, e2, e3, e4 = FV_E
@@ -77,7 +76,7 @@ def degroote_velocity(fv):
     return min((math.sinh(arg) - e3) / e2, 1.0)
 
 
-@njit(cache=True, **INTERNAL)
+@njit(cache=True)
 def tendon_rate(vmt, vm, cos_a, lts):
     """dfse/dt = kT (v_MT - v_M / cos alpha) / lTs (1/s)."""
     return KT * (vmt - vm / cos_a) / lts
@@ -143,7 +142,7 @@ def dm_rhs(y, i, lmt, vmt, act, mp, m, bp, ks, conserving, dy):
     return fse, q1
 
 
-@njit(cache=True, **INTERNAL)
+@njit(cache=True)
 def dm_q1(y, i, lmt, mp, m, bp):
     """The algebraic first moment Q1 = F_M/Fscale - ps Q0 of the DM muscle m with states at y[i] (§15.6)."""
     lm, ca = fibre_geometry(y[i], lmt, mp[m, MP_LMO], mp[m, MP_LTS], mp[m, MP_ALPHA0])

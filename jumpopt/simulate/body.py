@@ -18,7 +18,6 @@ from ..model import (
     params as P,
 )
 from ..model.geometry import mtc_kinematics
-from ..model.jit import INTERNAL
 from ..model.skeleton import heel_moment
 from ..model.tendon import spring_force, spring_stiffness
 from ..model.trig import sincos
@@ -41,13 +40,13 @@ from .layout import (
 )
 
 
-@njit(cache=True, **INTERNAL)
+@njit(cache=True)
 def muscle_geometry(y, mp):
     """MTC lengths (m), MTC velocities (m/s) and moment arms (3x6, m/rad) from the skeleton state."""
     return mtc_kinematics(y[Y_PHI:Y_PHI + 4], y[Y_PHID:Y_PHID + 4], mp)
 
 
-@njit(cache=True, **INTERNAL, **NO_REFCOUNT)
+@njit(cache=True, **NO_REFCOUNT)
 def mtc_springs(lmtc, lce, mp, ip, m):
     """(F_SE, k_SE, F_PE, k_PE) of muscle m at CE length lce (N, N/m); PEE terms 0 when it is off; docs/model.md §4."""
     lse = lmtc - lce
@@ -66,7 +65,7 @@ def active_state(y, lcerel, mp, ip, w):
     return w[W_Q:W_Q + NM].copy()
 
 
-@njit(cache=True, forceinline=True, **INTERNAL, **NO_REFCOUNT)
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def active_state_into(y, lcerel, mp, ip, w, k0=0):
     """q per muscle from gamma into w (no allocation); lcerel of muscle m at lcerel[k0 + m]."""
     for m in range(NM):
@@ -78,7 +77,7 @@ def active_state_into(y, lcerel, mp, ip, w, k0=0):
             w[W_Q + m] = act.hatze_q(gamma, rho, mp[m, P.MP_Q0_HATZE], mp[m, P.MP_EXPHAT])
 
 
-@njit(cache=True, forceinline=True, **INTERNAL, **NO_REFCOUNT)
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def activation_rates(y, stim, mp, ip, dy, w):
     """dgamma/dt per muscle into dy (Lemaire or Hatze form); STIM stored in w."""
     for m in range(NM):
@@ -101,7 +100,7 @@ WS_DY = WS_N_DY + 1
 N_WS = WS_DY + 2 * MAX_DY_RANGES
 
 
-@njit(cache=True, forceinline=True, **INTERNAL, **NO_REFCOUNT)
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def skeleton_rates(y, sp, ip, dy, w, ws):
     """dphi/dt, dphid/dt into dy from the SEE forces; moments, COM and toe reaction into w (docs/model.md §2, §3).
 
@@ -152,7 +151,7 @@ def skeleton_rates(y, sp, ip, dy, w, ws):
         w[W_LMTC + mu] = ws[WS_LMTC + mu]
 
 
-@njit(cache=True, forceinline=True, **INTERNAL, **NO_REFCOUNT)
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def cholesky_solve4(ws, mm, lo, b, x):
     """Solve the 4x4 SPD system ws[mm] x = ws[b] into ws[x] (row-major blocks of flat ws; model.skeleton.solve_spd4)."""
     for j in range(4):
@@ -177,7 +176,7 @@ def cholesky_solve4(ws, mm, lo, b, x):
         ws[x + i] = s / ws[lo + 5 * i]
 
 
-@njit(cache=True, forceinline=True, **INTERNAL, **NO_REFCOUNT)
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def mtc_kinematics_ws(y, mp, ws):
     """model.geometry.mtc_kinematics_into on the skeleton state y, into ws[WS_LMTC], ws[WS_VMTC], ws[WS_R] (same operations)."""
     for m in range(NM):

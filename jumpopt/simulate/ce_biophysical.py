@@ -28,7 +28,6 @@ from ..model import (
     params as P,
 )
 from ..model.hill import force_length
-from ..model.jit import INTERNAL
 from ..model.tendon import spring_force, spring_stiffness
 from .body import active_state, compose_jump, muscle_geometry
 from .ce_biophysical_dm import (
@@ -86,14 +85,14 @@ def block(m, wcap):
     return 1 + m * (NH + wcap)
 
 
-@njit(cache=True, **INTERNAL)
+@njit(cache=True)
 def ce_force_coefficients(kf, gam, ps, lce_opt, lce_init, m0, m1):
     """F_CE = A + B lce = k_f (M1 + (S + ps) M0), S = gamma (lce - lce_init)/lce_opt: (A, B)."""
     Bc = kf * gam * m0 / lce_opt
     return kf * (m1 + ps * m0) - Bc * lce_init, Bc
 
 
-@njit(cache=True, **INTERNAL)
+@njit(cache=True)
 def muscle_lcerel(m, y, z, mp, cp):
     """lcerel of muscle m (its CE length at the step start, in z)."""
     return z[block(m, int(cp[CP_WCAP])) + H_LCE] / mp[m, P.MP_LCEOPT]
@@ -142,7 +141,7 @@ def rhs(t, y, z, stim, sp, mp, cp, ip, dy, w, ws):
     compose_jump(muscle_lcerel, muscle_rhs, t, y, z, stim, sp, mp, cp, ip, dy, w, ws)
 
 
-@njit(cache=True, **INTERNAL)
+@njit(cache=True)
 def support_indices(shift, dx, xs, kb):
     """Window positions j (k = kb + j) whose bins lie in the support [-xs, xs] of beta at this shift."""
     return math.floor((-xs - shift) / dx) - kb, math.ceil((xs - shift) / dx) - kb
@@ -174,7 +173,7 @@ def sweep(n_old, n_new, j0, j1, ja, jb, kb, dx, s0, s1, a_bar, h, max_travel, xs
     return m0 * dx, m1 * dx
 
 
-@njit(cache=True, **INTERNAL)
+@njit(cache=True)
 def filaments(non0, drx0, q0e, dq0, fxb, ntot, h, cp):
     """N_on (backward-Euler root, N_tot < Q0 rule) and DRX (exact) at the step end for the end Q0 q0e."""
     non1 = B.thin_step(non0, q0e, ntot, cp[CP_CA], cp[CP_KON], cp[CP_KOFF], cp[CP_KCOOP], h)
@@ -182,7 +181,7 @@ def filaments(non0, drx0, q0e, dq0, fxb, ntot, h, cp):
     return non1, drx1
 
 
-@njit(cache=True, **INTERNAL)
+@njit(cache=True)
 def muscle_advance(m, t0, t1, z, z_new, lmtc, q1, mp, cp, ip):
     """Muscle m over an accepted step to MTC length lmtc (m), active state q1: filaments, bins, lce, window."""
     dx, gam, ps, xs = cp[CP_DX], cp[CP_GAMMA], cp[CP_PS], cp[CP_XSUP]

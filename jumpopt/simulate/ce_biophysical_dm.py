@@ -24,7 +24,6 @@ from ..model import (
     params as P,
 )
 from ..model.hill import force_length
-from ..model.jit import INTERNAL
 from .body import (
     active_state,
     compose_jump,
@@ -57,7 +56,7 @@ NB = 6
 W_Q0, W_DRX = W_EXTRA, W_EXTRA + 6
 
 
-@njit(cache=True, **INTERNAL)
+@njit(cache=True)
 def muscle_lcerel(m, y, z, mp, cp):
     """lcerel of muscle m (from its lce state)."""
     return y[int(cp[CP_MUS + MB * m + M_YOFF]) + B_LCE] / mp[m, P.MP_LCEOPT]

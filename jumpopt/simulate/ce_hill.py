@@ -13,7 +13,6 @@ from ..model import (
     params as P,
 )
 from ..model.hill import force_length, hill_velocity
-from ..model.jit import INTERNAL
 from ..model.tendon import spring_force
 from .body import compose_jump
 from .layout import ADVANCE_SIG, NO_REFCOUNT, RHS_SIG, W_FCE, W_FPE, W_FSE, W_LCEREL, W_VCEREL, Y_CE, Y_WORK
@@ -22,7 +21,7 @@ N_STATES = 6            # lcerel per muscle
 N_Z = 0
 
 
-@njit(cache=True, forceinline=True, **INTERNAL, **NO_REFCOUNT)
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def muscle_lcerel(m, y, z, mp, cp):
     """lcerel of muscle m (its CE state)."""
     return y[Y_CE + m]

@@ -41,7 +41,6 @@ from ..model import (
 )
 from ..model.hill import force_length
 from ..model.huxley import HuxleyRates, bin_grid, bin_rate, force_normaliser, n_iso_vec
-from ..model.jit import INTERNAL
 from .body import WS_DY, WS_N_DY, compose_jump, mtc_springs, muscle_geometry
 from .layout import (
     ADVANCE_SIG,
@@ -75,7 +74,7 @@ SHRINK = 16              # bins: the stored range shrinks by at most this per en
 ZERO_BAND = 4 * SHRINK   # bins: rhs zeroes this many bins beyond each end of its range (>= 2 SHRINK, see docstring)
 
 
-@njit(cache=True, **INTERNAL)
+@njit(cache=True)
 def support_range(shift, x0_start, dx, eps, nbins):
     """Index range (lo, hi) of the bins whose current x = x0 + shift lies in the support [-eps, 1 + eps] of f."""
     lo = int(math.floor((-eps - shift - x0_start) / dx))
@@ -113,14 +112,14 @@ def bin_kinetics(n, x, a, f1, g1, g2, g3, eps):
     return a * f - (f + g) * n, g
 
 
-@njit(cache=True, forceinline=True, **INTERNAL, **NO_REFCOUNT)
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def evaluated_range(shift, x0s, dx, eps, nb, z_lo, z_hi):
     """Bins [lo, hi] an rhs call evaluates: the stored range (z_lo, z_hi) and the support at this shift, in the grid."""
     s_lo, s_hi = support_range(shift, x0s, dx, eps, nb)
     return max(0, min(s_lo, int(z_lo))), min(nb - 1, max(s_hi, int(z_hi)))
 
 
-@njit(cache=True, **INTERNAL)
+@njit(cache=True)
 def muscle_lcerel(m, y, z, mp, cp):
     """lcerel of muscle m (from its lce state)."""
     return y[int(cp[CP_MUS + MB * m + M_YOFF]) + B_LCE] / mp[m, P.MP_LCEOPT]
@@ -175,7 +174,7 @@ def muscle_rhs(m, t, y, z, lmtc, vmtc, q, mp, cp, ip, dy, w):
     return fse
 
 
-@njit(cache=True, forceinline=True, **INTERNAL, **NO_REFCOUNT)
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def report_ranges(y, z, mp, cp, ws):
     """Where this call's derivative can be non-zero, for the integrator (body.WS_N_DY, docs/model.md §8, §11.1).
 
@@ -205,7 +204,7 @@ def rhs(t, y, z, stim, sp, mp, cp, ip, dy, w, ws):
     report_ranges(y, z, mp, cp, ws)
 
 
-@njit(cache=True, **INTERNAL)
+@njit(cache=True)
 def muscle_advance(m, y1, z_new, lmtc, mp, cp, ip):
     """Muscle m after an accepted step (MTC length lmtc, m): prune bins in y1, store the occupied range in z_new."""
     sf, dx, eps, prune = cp[CP_SF], cp[CP_DX], cp[CP_EPS], cp[CP_PRUNE]

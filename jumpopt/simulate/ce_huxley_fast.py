@@ -35,7 +35,6 @@ from ..model import (
 )
 from ..model.hill import force_length
 from ..model.huxley import HuxleyRates, n_iso_vec, rate_f, rate_g, rates_fused
-from ..model.jit import INTERNAL
 from ..model.tendon import spring_force, spring_stiffness
 from .body import compose_jump
 from .layout import (
@@ -78,14 +77,14 @@ def block(m, wcap):
     return 1 + m * (NH + wcap)
 
 
-@njit(cache=True, forceinline=True, **INTERNAL, **NO_REFCOUNT)
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def ce_force_coefficients(kf, sf, lce_opt, lce_init, m0, m1):
     """F_CE = A + B lce for moments M0 = sum n, M1 = sum xi n: A = k_f (M1 - sf lce_init M0/lce_opt), B = k_f sf M0/lce_opt."""
     B = kf * sf * m0 / lce_opt
     return kf * m1 - B * lce_init, B
 
 
-@njit(cache=True, forceinline=True, **INTERNAL, **NO_REFCOUNT)
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def muscle_lcerel(m, y, z, mp, cp):
     """lcerel of muscle m (its CE length at the step start, in z)."""
     return z[block(m, int(cp[CP_WCAP])) + H_LCE] / mp[m, P.MP_LCEOPT]
@@ -137,7 +136,7 @@ def rhs(t, y, z, stim, sp, mp, cp, ip, dy, w, ws):
     compose_jump(muscle_lcerel, muscle_rhs, t, y, z, stim, sp, mp, cp, ip, dy, w, ws)
 
 
-@njit(cache=True, **INTERNAL, **NO_REFCOUNT)
+@njit(cache=True, **NO_REFCOUNT)
 def support_indices(shift, dx, eps, kb):
     """Window positions j (k = kb + j) whose bins lie in the support [-eps, 1 + eps] of f at this shift."""
     return int(math.floor((-eps - shift) / dx)) - kb, int(math.ceil((1.0 + eps - shift) / dx)) - kb
@@ -159,7 +158,7 @@ def magnus_update(n, xa, xb, aa, ab, hs, f1, g1, g2, g3, eps):
     return flush(e * n + alpha * phi)
 
 
-@njit(cache=True, **INTERNAL, **NO_REFCOUNT)
+@njit(cache=True, **NO_REFCOUNT)
 def tail_decay(x0, x1, h, g1, g2, g3, eps):
     """int g dt over a step on which the bin moves linearly from x0 to x1 (h) inside one quadratic tail (f = 0).
 
@@ -173,7 +172,7 @@ def tail_decay(x0, x1, h, g1, g2, g3, eps):
     return h * gs * (1.0 + (u0 * u0 + u0 * u1 + u1 * u1) / 3.0)
 
 
-@njit(cache=True, **INTERNAL, **NO_REFCOUNT)
+@njit(cache=True, **NO_REFCOUNT)
 def tail_factors(k, step, dx, s0, ds, h, g1, g2, g3, eps):
     """exp(-E_k) for tail bin k (E = tail_decay), the ratio exp(E_k - E_(k+step)) and the ratio's own factor.
 
@@ -209,7 +208,7 @@ def sweep(n_old, n_new, j0, j1, ja, jb, kb, dx, s0, s1, a0, a1, h, max_travel, f
     return sweep_at(n_old, n_new, 0, j0, j1, ja, jb, kb, dx, s0, s1, a0, a1, h, max_travel, f1, g1, g2, g3, eps)
 
 
-@njit(cache=True, **INTERNAL, **NO_REFCOUNT)
+@njit(cache=True, **NO_REFCOUNT)
 def sweep_at(n_old, n_new, off, j0, j1, ja, jb, kb, dx, s0, s1, a0, a1, h, max_travel, f1, g1, g2, g3, eps):
     """`sweep` on the bins n[off + j] of the whole z vectors (no array views)."""
     n_sub = max(1, int(math.ceil(abs(s1 - s0) / max_travel)))
@@ -286,7 +285,7 @@ def sweep_at(n_old, n_new, off, j0, j1, ja, jb, kb, dx, s0, s1, a0, a1, h, max_t
     return m0, m1
 
 
-@njit(cache=True, **INTERNAL, **NO_REFCOUNT)
+@njit(cache=True, **NO_REFCOUNT)
 def end_sums(nv, off, j0, j1, kb, dx, s1, f1, g1, g2, g3, eps):
     """Sums over window bins j0..j1 (n = nv[off + j], x = k dx + s1): F_0,1 = sum xi^j f, L_0,1 = sum xi^j (f + g) n,
     sum g n, M_0,1 = sum xi^j n and max |n| (A.3 rates at the end positions).
@@ -370,7 +369,7 @@ def end_sums(nv, off, j0, j1, kb, dx, s1, f1, g1, g2, g3, eps):
     return sf0, sf1, sl0, sl1, sd, sm0, sm1, nmax
 
 
-@njit(cache=True, **INTERNAL, **NO_REFCOUNT)
+@njit(cache=True, **NO_REFCOUNT)
 def muscle_advance(m, t0, t1, z, z_new, lmtc, q1, mp, cp, ip):
     """Muscle m over an accepted step to MTC length lmtc (m) with active state q1: exact bin update, lce, window."""
     f1, g1, g2, g3, eps, sf, dx = cp[CP_F1], cp[CP_G1], cp[CP_G2], cp[CP_G3], cp[CP_EPS], cp[CP_SF], cp[CP_DX]
@@ -460,7 +459,7 @@ def muscle_advance(m, t0, t1, z, z_new, lmtc, q1, mp, cp, ip):
     return ST_OK
 
 
-@njit(cache=True, forceinline=True, **INTERNAL, **NO_REFCOUNT)
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def muscle_lmtc(y, mp, m):
     """MTC length of muscle m (m), docs/model.md §3: model.geometry.mtc_kinematics_into's sum, the same operations."""
     lmtc = 0.0
@@ -471,7 +470,7 @@ def muscle_lmtc(y, mp, m):
     return lmtc
 
 
-@njit(cache=True, forceinline=True, **INTERNAL, **NO_REFCOUNT)
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def muscle_q(y, lcerel, mp, ip, m):
     """Active state q of muscle m from gamma (body.active_state_into's formulas; Hatze needs lcerel), docs/model.md §5."""
     gamma = y[Y_GAMMA + m]

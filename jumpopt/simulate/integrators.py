@@ -51,7 +51,6 @@ from numba.core.types import CompileResultWAP
 from numba.extending import intrinsic, register_jitable
 
 from ..model import numba_cache  # noqa: F401  (before any cached @njit; docs/model.md §8)
-from ..model.jit import INTERNAL
 from .body import MAX_DY_RANGES, N_WS, WS_DY, WS_N_DY
 from .layout import (
     ADVANCE_TYPE,
@@ -190,33 +189,33 @@ def new_work(model, y_io, z_io, n_switch):
 INTEGRATOR_SIG = types.int64(RHS_TYPE, ADVANCE_TYPE, MODEL, V, V, V, V, V, IV, M2, M2, V)
 
 
-@njit(cache=True, forceinline=True, **INTERNAL, **NO_REFCOUNT)
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def call_rhs(rhs, model, t, y, z, stim, dy, w):
     """rhs(t, y, z, stim) of the run's model tuple (sp, mp, cp, ip, ws): derivative into dy, diagnostics into w."""
     rhs(t, y, z, stim, model[0], model[1], model[2], model[3], dy, w, model[4])
 
 
-@njit(cache=True, forceinline=True, **INTERNAL, **NO_REFCOUNT)
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def call_advance(advance, model, t0, y0, t1, y1, z, z_new, stim):
     """The CE model's exact between-step update of z over the accepted step (t0, y0) -> (t1, y1)."""
     return advance(t0, y0, t1, y1, z, z_new, stim, model[0], model[1], model[2], model[3])
 
 
-@njit(cache=True, forceinline=True, **INTERNAL, **NO_REFCOUNT)
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def stims_stage(t, t_switch, stim0, out):
     """STIM at stage time t: 1 where t > T, else stim0 (docs/model.md §6)."""
     for m in range(t_switch.size):
         out[m] = 1.0 if t > t_switch[m] else stim0[m]
 
 
-@njit(cache=True, forceinline=True, **INTERNAL, **NO_REFCOUNT)
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def stims_from_step_start(t0, t_switch, stim0, out):
     """STIM for every stage of a step starting at t0: switched where t0 >= T (right-hand limit)."""
     for m in range(t_switch.size):
         out[m] = 1.0 if t0 >= t_switch[m] else stim0[m]
 
 
-@njit(cache=True, forceinline=True, **INTERNAL, **NO_REFCOUNT)
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def copy_into(dst, src):
     """dst[:] = src, element by element (a slice assignment would need the reference-counting runtime)."""
     for i in range(dst.size):
@@ -236,7 +235,7 @@ def all_finite_sum(v):
     return s == 0.0
 
 
-@njit(cache=True, fastmath={"reassoc"}, **INTERNAL, **NO_REFCOUNT)
+@njit(cache=True, fastmath={"reassoc"}, **NO_REFCOUNT)
 def all_finite_ranges(v, rng, nr):
     """True when every entry of v inside the first nr index ranges of rng is finite (as all_finite_sum)."""
     s = 0.0
@@ -246,7 +245,7 @@ def all_finite_ranges(v, rng, nr):
     return s == 0.0
 
 
-@njit(cache=True, forceinline=True, **INTERNAL, **NO_REFCOUNT)
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def all_finite(v):
     """True when every entry is finite."""
     for x in v:
@@ -255,7 +254,7 @@ def all_finite(v):
     return True
 
 
-@njit(cache=True, forceinline=True, **INTERNAL, **NO_REFCOUNT)
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def guard_margin(w, lo, hi):
     """Smallest distance of any lcerel inside (lo, hi); negative when a guard is crossed."""
     g = np.inf
@@ -265,7 +264,7 @@ def guard_margin(w, lo, hi):
     return g
 
 
-@njit(cache=True, forceinline=True, **INTERNAL, **NO_REFCOUNT)
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def record_row(rec, k, t, y, w):
     """Store t, the shared states and w in row k of the trajectory buffer."""
     rec[k, 0] = t
@@ -275,7 +274,7 @@ def record_row(rec, k, t, y, w):
         rec[k, 1 + N_SHARED + i] = w[i]
 
 
-@njit(cache=True, forceinline=True, **INTERNAL, **NO_REFCOUNT)
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def track_motion(t0, v0, t1, v1, thr, t_motion):
     """Onset of upward COM motion: the last upward crossing of vy = thr (linear in the step), -1 after a fall below."""
     if v1 <= thr:
@@ -285,7 +284,7 @@ def track_motion(t0, v0, t1, v1, thr, t_motion):
     return t_motion
 
 
-@njit(cache=True, forceinline=True, **INTERNAL, **NO_REFCOUNT)
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def grid_time(n, inv_dt, dt):
     """Time of uniform grid point n: n/N when N = 1/dt is an integer (exact decimals), else n dt."""
     return n / inv_dt if inv_dt > 0.0 else n * dt
@@ -293,7 +292,7 @@ def grid_time(n, inv_dt, dt):
 
 # -- Heun's index ranges: where the rhs calls reported a possibly non-zero derivative (module docstring) -----------
 
-@njit(cache=True, forceinline=True, **INTERNAL, **NO_REFCOUNT)
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def ranges_start(ws, ny, rng, acc):
     """Both range sets from the first rhs call's report; returns their count (1, [0, ny), when the CE reports none)."""
     nr = int(ws[WS_N_DY])
@@ -306,7 +305,7 @@ def ranges_start(ws, ny, rng, acc):
     return nr
 
 
-@njit(cache=True, forceinline=True, **INTERNAL, **NO_REFCOUNT)
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def ranges_widen(ws, rng, acc, nr):
     """Widen both range sets to cover the last rhs call's report (range j: the hull of every call's range j)."""
     for j in range(nr):
@@ -317,7 +316,7 @@ def ranges_widen(ws, rng, acc, nr):
         acc[j, 1] = max(acc[j, 1], b)
 
 
-@njit(cache=True, forceinline=True, **INTERNAL, **NO_REFCOUNT)
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def ranges_next(ws, rng, acc, nr):
     """At an accepted step's end: the next step updates what this step's calls reported; accumulate from the last."""
     for j in range(nr):
@@ -325,7 +324,7 @@ def ranges_next(ws, rng, acc, nr):
         acc[j, 0], acc[j, 1] = int(ws[WS_DY + 2 * j]), int(ws[WS_DY + 2 * j + 1])
 
 
-@njit(cache=True, forceinline=True, **INTERNAL, **NO_REFCOUNT)
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def euler_stage(y1, y, h, k1, rng, nr, ranged):
     """y1 = y + h k1 inside the ranges (over every state without them)."""
     if ranged:
@@ -337,7 +336,7 @@ def euler_stage(y1, y, h, k1, rng, nr, ranged):
             y1[i] = y[i] + h * k1[i]
 
 
-@njit(cache=True, forceinline=True, **INTERNAL, **NO_REFCOUNT)
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def heun_stage(y1, y, h, k1, k2, rng, nr, ranged):
     """y1 = y + h/2 (k1 + k2) inside the ranges (over every state without them)."""
     if ranged:
@@ -349,7 +348,7 @@ def heun_stage(y1, y, h, k1, k2, rng, nr, ranged):
             y1[i] = y[i] + 0.5 * h * (k1[i] + k2[i])
 
 
-@njit(cache=True, forceinline=True, **INTERNAL, **NO_REFCOUNT)
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def interpolate_stage(y1, y, frac, rng, nr, ranged):
     """y1 = y + frac (y1 - y) inside the ranges (over every state without them)."""
     if ranged:
@@ -363,7 +362,7 @@ def interpolate_stage(y1, y, frac, rng, nr, ranged):
 
 # -- the shared driver: start, record, snapshot, commit, finish ---------------------------------------------------
 
-@njit(cache=True, **INTERNAL, **NO_REFCOUNT)
+@njit(cache=True, **NO_REFCOUNT)
 def run_start(rhs, model, y, z, stim, opts, iopts, rec, snap, k1, w0, cnt, clk):
     """First derivative and diagnostics at t = 0, row 0 (and the held rows of a start at rest), snapshot 0."""
     call_rhs(rhs, model, 0.0, y, z, stim, k1, w0)
@@ -385,7 +384,7 @@ def run_start(rhs, model, y, z, stim, opts, iopts, rec, snap, k1, w0, cnt, clk):
         cnt[C_EVENT] = EV_TAKEOFF
 
 
-@njit(cache=True, **INTERNAL, **NO_REFCOUNT)
+@njit(cache=True, **NO_REFCOUNT)
 def take_snapshot(snap, k, t, y, iopts):
     """Store t and the selected states (the indices after the fixed integer options) in row k of the snapshots."""
     snap[k, 0] = t
@@ -393,7 +392,7 @@ def take_snapshot(snap, k, t, y, iopts):
         snap[k, 1 + j] = y[iopts[N_IOPTS + j]]
 
 
-@njit(cache=True, forceinline=True, **INTERNAL, **NO_REFCOUNT)
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def run_snapshot(snap, t, y, iopts, n_steps, cnt):
     """A snapshot row every snap_every accepted steps (while there is room)."""
     every = iopts[IO_SNAP_EVERY]
@@ -402,7 +401,7 @@ def run_snapshot(snap, t, y, iopts, n_steps, cnt):
         cnt[C_SNAP] += 1
 
 
-@njit(cache=True, forceinline=True, **INTERNAL, **NO_REFCOUNT)
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def run_commit(advance, model, t0, y0, t1, y1, z, z_new, stim, w0, w1, opts, cnt, clk):
     """Commit an accepted step: the CE's exact update of z (into z_new), motion onset and COM height.
 
@@ -418,14 +417,14 @@ def run_commit(advance, model, t0, y0, t1, y1, z, z_new, stim, w0, w1, opts, cnt
     return True
 
 
-@njit(cache=True, forceinline=True, **INTERNAL, **NO_REFCOUNT)
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def run_stop(status, t_stop, cnt, clk):
     """End the integration with a status at t_stop."""
     cnt[C_STATUS] = status
     clk[K_T_STOP] = t_stop
 
 
-@njit(cache=True, **INTERNAL, **NO_REFCOUNT)
+@njit(cache=True, **NO_REFCOUNT)
 def run_finish(y, z, y_out, z_out, w0, opts, iopts, rec, cnt, clk, info):
     """The last trajectory row, the final state into y_out/z_out and the info vector; returns the status."""
     t_off = opts[O_T_OFF]
@@ -576,7 +575,7 @@ D1, D3, D4, D5 = -12715105075 / 11282082432, 87487479700 / 32700410799, -1069076
 D6, D7 = -1453857185 / 822651844, 69997945 / 29380423
 
 
-@njit(cache=True, **INTERNAL, **NO_REFCOUNT)
+@njit(cache=True, **NO_REFCOUNT)
 def dense_coefficients(y0, y1, h, k1, k3, k4, k5, k6, k7, cont):
     """Rows of the 4th-order DOPRI5 continuous extension (Hairer's contd5) for the step y0 -> y1."""
     for i in range(y0.size):
@@ -589,7 +588,7 @@ def dense_coefficients(y0, y1, h, k1, k3, k4, k5, k6, k7, cont):
         cont[4, i] = h * (D1 * k1[i] + D3 * k3[i] + D4 * k4[i] + D5 * k5[i] + D6 * k6[i] + D7 * k7[i])
 
 
-@njit(cache=True, forceinline=True, **INTERNAL, **NO_REFCOUNT)
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def dense_eval(cont, theta, out):
     """State at fraction theta of the step from the dense-output rows."""
     s = 1.0 - theta
@@ -597,21 +596,21 @@ def dense_eval(cont, theta, out):
         out[i] = cont[0, i] + theta * (cont[1, i] + s * (cont[2, i] + theta * (cont[3, i] + s * cont[4, i])))
 
 
-@njit(cache=True, forceinline=True, **INTERNAL, **NO_REFCOUNT)
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def event_value(kind, rhs, model, t, y, z, stim, dy, w, opts):
     """Event function at (t, y): F_y for take-off, the lcerel guard margin for guards."""
     call_rhs(rhs, model, t, y, z, stim, dy, w)
     return w[W_FY] if kind == EV_TAKEOFF else guard_margin(w, opts[O_LCEREL_MIN], opts[O_LCEREL_MAX])
 
 
-@njit(cache=True, forceinline=True, **INTERNAL, **NO_REFCOUNT)
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def illinois_theta(a, b, ga, gb):
     """The next trial point of the Illinois method in (a, b): the secant root, or the midpoint when it falls outside."""
     theta = b - gb * (b - a) / (gb - ga) if gb != ga else 0.5 * (a + b)
     return theta if a < theta < b else 0.5 * (a + b)
 
 
-@njit(cache=True, forceinline=True, **INTERNAL, **NO_REFCOUNT)
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def illinois_bracket(theta, gt, a, b, ga, gb, side):
     """The Illinois method's new bracket (a, b, g(a), g(b), side) after the event function's value gt at theta."""
     if gt > 0.0:
@@ -623,7 +622,7 @@ def illinois_bracket(theta, gt, a, b, ga, gb, side):
     return a, theta, ga, gt, -1
 
 
-@njit(cache=True, **INTERNAL, **NO_REFCOUNT)
+@njit(cache=True, **NO_REFCOUNT)
 def locate_event(kind, rhs, model, t0, h, g0, g1, cont, z, stim, ytmp, dy, w, opts):
     """Illinois root of the event function on the dense output in (t0, t0 + h]; returns theta (|dt| < 1e-10 s)."""
     a, b = 0.0, 1.0
@@ -640,7 +639,7 @@ def locate_event(kind, rhs, model, t0, h, g0, g1, cont, z, stim, ytmp, dy, w, op
     return b
 
 
-@njit(cache=True, **INTERNAL, **NO_REFCOUNT)
+@njit(cache=True, **NO_REFCOUNT)
 def dopri5_stages(rhs, model, t, h, t1, y, z, stim, k, ys, y1, wt, w1):
     """One Dormand-Prince 5(4) trial step from (t, y), k[0] = y'(t): stages k[1..6] (k is 7 x ny), y1 and w1 at t1."""
     ny = y.size
@@ -665,7 +664,7 @@ def dopri5_stages(rhs, model, t, h, t1, y, z, stim, k, ys, y1, wt, w1):
     call_rhs(rhs, model, t1, y1, z, stim, k7, w1)
 
 
-@njit(cache=True, **INTERNAL, **NO_REFCOUNT)
+@njit(cache=True, **NO_REFCOUNT)
 def dopri5_error(h, y, y1, ys, k, rtol, atol):
     """(RMS error norm of the embedded 4th-order estimate, scale atol + rtol max(|y0|, |y1|), h|lambda|) (§8).
 
@@ -707,7 +706,7 @@ JAC_EVERY = 3            # accepted W steps per Jacobian: a W-method keeps its o
 JAC_SECANT = 1e-7        # relative half-width of the secants around the state (stiff_jacobian)
 
 
-@njit(cache=True, **INTERNAL, **NO_REFCOUNT)
+@njit(cache=True, **NO_REFCOUNT)
 def stiff_jacobian(rhs, model, t, y, z, stim, f0, fp, yp, jd, jc, wt, n_block):
     """The CE rows of the Jacobian (8 rhs): diagonal d f_c/d y_c into jd, columns phi (4) and own gamma into jc (§8).
 
@@ -760,7 +759,7 @@ def stiff_jacobian(rhs, model, t, y, z, stim, f0, fp, yp, jd, jc, wt, n_block):
     return hmax
 
 
-@njit(cache=True, forceinline=True, **INTERNAL, **NO_REFCOUNT)
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def w_stage(h, fs, y_u, K, jd, jc, n_block, ny):
     """Stage increment K = (I - h gamma A)^-1 (h fs + h A u), A = the CE rows (jc, jd): explicit outside the CE block.
 
@@ -777,7 +776,7 @@ def w_stage(h, fs, y_u, K, jd, jc, n_block, ny):
         K[i] = (h * fs[i] + a_k) / (1.0 - hg * jd[i])
 
 
-@njit(cache=True, **INTERNAL, **NO_REFCOUNT)
+@njit(cache=True, **NO_REFCOUNT)
 def rosw_step(rhs, model, t, h, t1, y, z, stim, k, jd, jc, n_block, ys, yout, wt):
     """One ROS34PW2 step from (t, y), k[0] = y'(t), W = I - h gamma A with A the CE rows: k[1..4], yout at t1 (§8).
 
@@ -808,7 +807,7 @@ def rosw_step(rhs, model, t, h, t1, y, z, stim, k, jd, jc, n_block, ys, yout, wt
         yout[i] = y[i] + RB1 * K1[i] + RB2 * K2[i] + RB3 * K3[i] + RB4 * K4[i]
 
 
-@njit(cache=True, **INTERNAL, **NO_REFCOUNT)
+@njit(cache=True, **NO_REFCOUNT)
 def rosw_error(y, y1, k, rtol, atol):
     """RMS norm of the embedded 2nd-order error estimate of rosw_step, scale atol + rtol max(|y0|, |y1|)."""
     err = 0.0
@@ -828,7 +827,7 @@ def rosw_trial(rhs, model, t, h, y, z, stim, k, jd, jc, n_block, ys, y1, wt, rto
     return rosw_error(y, y1, k, rtol, atol)
 
 
-@njit(cache=True, **INTERNAL, **NO_REFCOUNT)
+@njit(cache=True, **NO_REFCOUNT)
 def locate_event_w(kind, rhs, model, t0, h, g0, g1, y, z, stim, k, jd, jc, n_block, ys, ytmp, w, opts):
     """Illinois root in (t0, t0 + h] of the event function on W steps of length theta h from (t0, y) (§8, §9).
 

@@ -9,12 +9,11 @@ import math
 from numba import njit
 
 from ..model import numba_cache  # noqa: F401  (before any cached @njit; docs/model.md §8)
-from ..model.jit import INTERNAL
 from ..model.tendon import spring_force, spring_stiffness
 from .layout import NO_REFCOUNT
 
 
-@njit(cache=True, **INTERNAL, **NO_REFCOUNT)
+@njit(cache=True, **NO_REFCOUNT)
 def balance_residual(lce, lmtc, A, B, lse0, kse, lpe0, kpe):
     """F_SE(lmtc - lce) - (A + B lce) - F_PE(lce) (N) and its derivative in lce (N/m)."""
     g = spring_force(lmtc - lce, lse0, kse) - (A + B * lce) - spring_force(lce, lpe0, kpe)
@@ -22,13 +21,13 @@ def balance_residual(lce, lmtc, A, B, lse0, kse, lpe0, kpe):
     return g, dg
 
 
-@njit(cache=True, **INTERNAL, **NO_REFCOUNT)
+@njit(cache=True, **NO_REFCOUNT)
 def positive_root(a, b, c):
     """The root u >= 0 of a u^2 + b u - c = 0 for a >= 0, b > 0 or a > 0, c >= 0, in the cancellation-free form."""
     return 2.0 * c / (b + math.sqrt(b * b + 4.0 * a * c))
 
 
-@njit(cache=True, forceinline=True, **INTERNAL, **NO_REFCOUNT)
+@njit(cache=True, forceinline=True, **NO_REFCOUNT)
 def solve_lce_closed(lmtc, A, B, lse0, kse, lpe0, kpe, guess, lse_prev):
     """CE length (m) with F_SE = F_CE + F_PE, F_CE = A + B lce (A.7), in closed form (D.4).
 
@@ -52,7 +51,7 @@ def solve_lce_closed(lmtc, A, B, lse0, kse, lpe0, kpe, guess, lse_prev):
     return solve_lce(lmtc, A, B, lse0, kse, lpe0, kpe, guess, lse_prev)
 
 
-@njit(cache=True, **INTERNAL, **NO_REFCOUNT)
+@njit(cache=True, **NO_REFCOUNT)
 def solve_lce(lmtc, A, B, lse0, kse, lpe0, kpe, guess, lse_prev):
     """CE length (m) with F_SE = F_CE + F_PE by bracketing and safeguarded Newton; force-free: keep lse_prev."""
     g, dg = balance_residual(guess, lmtc, A, B, lse0, kse, lpe0, kpe)
