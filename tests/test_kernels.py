@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from numba import njit
 
 from jumpopt.config import load_config
 from jumpopt.simulate import Simulator, integrators as I
@@ -150,3 +151,32 @@ def test_recording_leaves_the_jump_bit_identical():
         assert a.state["y"].tobytes() == b.state["y"].tobytes()
         assert b.trajectory["t"].iloc[-1] == b.t_stop and len(b.trajectory) > 100
     assert statuses[0] == "ok"
+
+
+@njit(cache=True)
+def _work_of(fbuf, ibuf, y_io, z_io, n_switch):
+    """The Work and rhs scratch that an address kernel lays out in fbuf and ibuf (integrators.work_views)."""
+    return I.work_views(fbuf, ibuf, y_io, z_io, n_switch)
+
+
+@pytest.mark.parametrize("ny, nz", [(26, 0), (26, 13), (40, 200)])
+def test_work_views_tile_the_buffers_exactly(ny, nz):
+    """Every float and integer of work_buffers belongs to exactly one Work array or the scratch, and the views are
+    initialised as new_work's arrays were (state copies, zeroed derivatives and diagnostics): the hand-written
+    offsets of work_floats and work_views agree (docs/model.md §8)."""
+    fbuf, ibuf = I.work_buffers(ny, nz, 6)
+    fbuf[:], ibuf[:] = np.nan, -1
+    y_io, z_io = np.arange(1.0, ny + 1.0), np.arange(2.0, nz + 2.0)
+    wk, ws = _work_of(fbuf, ibuf, y_io, z_io, 6)
+    for buf, views in ((fbuf, [a for a in wk if a.dtype == np.float64] + [ws]),
+                       (ibuf, [a for a in wk if a.dtype == np.int64])):
+        owner = np.zeros(buf.size, dtype=int)
+        base = buf.__array_interface__["data"][0]
+        for a in views:
+            start = (a.__array_interface__["data"][0] - base) // buf.itemsize
+            assert a.flags.c_contiguous and 0 <= start and start + a.size <= buf.size
+            owner[start:start + a.size] += 1
+        assert np.all(owner == 1)
+    assert np.array_equal(wk.y, y_io) and np.array_equal(wk.y1, y_io) and np.array_equal(wk.z_new, z_io)
+    assert not np.any(wk.k) and not np.any(wk.w0) and not np.any(wk.jd) and not np.any(wk.cnt)
+    assert wk.k.shape == (7, ny) and wk.cont.shape == (5, ny) and wk.jc.shape == (I.NM, 5) and wk.stim.size == 6

@@ -51,7 +51,7 @@ class Simulator:
         y0[L.N_SHARED:] = self.setup.y_ce
         self.y0 = y0
         # the kernel's working buffers (its Work and the rhs scratch), reused by every run: the kernel initialises them (§8)
-        self.fbuf, self.ibuf = I.work_buffers(y0.size, self.setup.z.size, 6)
+        self.fbuf, self.ibuf = I.work_buffers(y0.size, self.setup.z.size, L.NM)   # one switch time per muscle
         self.mp = self.arrays.mp.copy()
         self.mp[:, MP_STIM0] = self.init.stim0
         # the fixed integer options, then the indices of the snapshot states
