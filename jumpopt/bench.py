@@ -4,8 +4,10 @@ Only the public API is used (Simulator, SimResult.n_steps / n_rhs, the runner's 
 same module times any version of jumpopt. Per model: pattern P1 (docs/model.md §9), the median over --repeats
 runs after a warm-up (the reference solver: one run). GA throughput: configs/hill.toml (a start at rest), a fixed
 mix of 200 near-optimal patterns (P2 with 5 ms Gaussian jitter) and 200 random ones on [0, 0.5]^6 (seed 0),
-simulations per second through the process pool on 1 and 2 workers; mix_cost_ratio = mean in-process time of
-a simulation of the mix (best of the passes) / time of the good jump P2 (median, timed after every 10th item).
+simulations per second through the process pool on 1 and 2 workers, and beside each pass the same number of plain
+processes running a fixed loop (the machine's own 2-process speed-up, the baseline of the pool's); mix_cost_ratio =
+mean in-process time of a simulation of the mix (best of the passes) / time of the good jump P2 (median, timed after
+every 10th item).
 Compile time: a fresh process with an empty Numba cache, the timed models' kernels and, when every model is timed,
 the other jump kernels (COMPILE_ONLY: the biophysical CE, full and moment form), each listed with its seconds.
 """
@@ -123,6 +125,23 @@ def ga_mix(n: int = 200, seed: int = 0) -> list[tuple]:
     return [tuple(map(float, row)) for row in both[rng.permutation(len(both))]]
 
 
+SPIN_TASKS, SPIN_N = 4, 400_000       # the machine baseline: 4 tasks of a fixed loop (~37 ms each on the 2-core VM)
+
+
+def spin(n: int) -> float:
+    """A fixed CPU-bound floating-point loop of n iterations, no jumpopt code: the machine's own work."""
+    s = 0.0
+    for i in range(n):
+        s += (i % 7) * 0.5 - s * 1e-9
+    return s
+
+
+def _spin_pool(workers: int):
+    """A plain process pool of `workers` processes for the machine baseline."""
+    import concurrent.futures
+    return concurrent.futures.ProcessPoolExecutor(max_workers=workers)
+
+
 def ga_throughput(n: int, repeats: int, workers=(1, 2)) -> dict:
     """Simulations per second of the mix on 1 and 2 pool workers, and the mix's mean cost over a good jump."""
     from .config import load_config
@@ -155,10 +174,15 @@ def ga_throughput(n: int, repeats: int, workers=(1, 2)) -> dict:
     evaluator = Evaluator(config)
     with contextlib.ExitStack() as stack:
         pools = {w: stack.enter_context(ProcessPool(evaluator, workers=w)) for w in workers}
+        # the machine baseline: the same number of plain processes running a fixed loop, each pass beside a pool's
+        # pass, so that its ratio says what two processes get from this machine at that moment (§8.1)
+        spins = {w: stack.enter_context(_spin_pool(w)) for w in workers}
         for w, pool in pools.items():
             pool.map(items[: 4 * w])
+            list(spins[w].map(spin, [SPIN_N] * w))
         walls: dict = {w: [] for w in workers}
         busy: dict = {w: [] for w in workers}
+        spin_walls: dict = {w: [] for w in workers}
         order = list(pools)
         for k in range(2 * max(6, repeats)):      # ABBA: each pass beside one of every other pool, 12 rounds at least
             for w in (order if k % 2 == 0 else order[::-1]):
@@ -166,6 +190,9 @@ def ga_throughput(n: int, repeats: int, workers=(1, 2)) -> dict:
                 records = pools[w].map(items)
                 walls[w].append(time.perf_counter() - t0)
                 busy[w].append(sum(r["seconds"] for r in records) / (w * walls[w][-1]))
+                t0 = time.perf_counter()
+                list(spins[w].map(spin, [SPIN_N] * SPIN_TASKS))
+                spin_walls[w].append(time.perf_counter() - t0)
     for w in workers:
         out["simulations_per_second"][str(w)] = len(items) / float(np.median(walls[w]))
     # the share of the pass's worker time spent inside simulations: the executor's efficiency, which the machine's
@@ -173,6 +200,9 @@ def ga_throughput(n: int, repeats: int, workers=(1, 2)) -> dict:
     out["worker_busy"] = {str(w): float(np.median(busy[w])) for w in workers}
     if 1 in walls and 2 in walls:
         out["speedup_2_over_1"] = float(np.median(np.array(walls[1]) / np.array(walls[2])))
+        # what the machine gave two processes of plain work beside the same passes, and the pool's share of it
+        out["machine_speedup_2_over_1"] = float(np.median(np.array(spin_walls[1]) / np.array(spin_walls[2])))
+        out["speedup_over_machine"] = out["speedup_2_over_1"] / out["machine_speedup_2_over_1"]
     return out
 
 
@@ -258,7 +288,9 @@ def format_report(r: dict) -> str:
                      f"{g['mix_statuses']}")
         if "speedup_2_over_1" in g:
             busy = ", ".join(f"{k} worker(s) {100 * v:.1f} %" for k, v in g["worker_busy"].items())
-            lines.append(f"2-worker speed-up {g['speedup_2_over_1']:.2f} (median of adjacent passes); workers busy {busy}")
+            lines.append(f"2-worker speed-up {g['speedup_2_over_1']:.2f} (median of adjacent passes; the machine's own "
+                         f"2-process speed-up beside them {g['machine_speedup_2_over_1']:.2f}, so "
+                         f"{g['speedup_over_machine']:.2f} of it); workers busy {busy}")
     if "compile" in r:
         c = r["compile"]
         per = ", ".join(f"{k} {v:.1f} s" for k, v in c["cold_s"].items() if k not in ("import_s", "total_s"))

@@ -115,8 +115,9 @@ def test_bench_ratio_compares_runs_of_the_same_round(monkeypatch):
 
 def test_bench_pool_passes_are_abba_and_busy_is_the_pools_own(monkeypatch):
     """The machine slows 3x after the 8th pool pass: the 2-worker speed-up stays the true 1.8 (each pass is compared
-    with the other pool's pass beside it), worker_busy reads each pool's own efficiency (1.0 and 0.9), and the mix cost
-    ratio is the in-process 2.0 of a mix simulation over the good jump."""
+    with the other pool's pass beside it), worker_busy reads each pool's own efficiency (1.0 and 0.9), the machine
+    baseline reads the fake machine's own 2-process speed-up (1.6) and the pool's share of it (1.8 / 1.6), and the mix
+    cost ratio is the in-process 2.0 of a mix simulation over the good jump."""
     import importlib
     import types
 
@@ -141,6 +142,18 @@ def test_bench_pool_passes_are_abba_and_busy_is_the_pools_own(monkeypatch):
             clock["t"] += sum(seconds) / (self.workers * efficiency[self.workers])
             return [{"seconds": s} for s in seconds]
 
+    class FakeSpinPool(FakePool):
+        def __init__(self, workers):
+            self.workers = workers
+
+        def map(self, fn, items):
+            assert fn is bench.spin
+            slow = 3.0 if clock["passes"] > 8 else 1.0
+            clock["t"] += 0.01 * slow * len(items) / (self.workers * machine[self.workers])
+            return iter([0.0] * len(items))
+
+    machine = {1: 1.0, 2: 0.8}
+
     class FakeSimulator:
         def __init__(self, config):
             pass
@@ -152,6 +165,7 @@ def test_bench_pool_passes_are_abba_and_busy_is_the_pools_own(monkeypatch):
     runner = importlib.import_module("jumpopt.runner")
     monkeypatch.setattr(runner, "ProcessPool", FakePool)
     monkeypatch.setattr(runner, "Evaluator", lambda config: None)
+    monkeypatch.setattr(bench, "_spin_pool", FakeSpinPool)
     monkeypatch.setattr(importlib.import_module("jumpopt.simulate"), "Simulator", FakeSimulator)
     monkeypatch.setattr(importlib.import_module("jumpopt.config"), "load_config", lambda path: None)
     monkeypatch.setattr(bench, "time", types.SimpleNamespace(perf_counter=lambda: clock["t"]))
@@ -160,4 +174,6 @@ def test_bench_pool_passes_are_abba_and_busy_is_the_pools_own(monkeypatch):
     assert out["speedup_2_over_1"] == pytest.approx(1.8, rel=1e-12)
     assert out["worker_busy"]["1"] == pytest.approx(1.0, rel=1e-12)
     assert out["worker_busy"]["2"] == pytest.approx(0.9, rel=1e-12)
+    assert out["machine_speedup_2_over_1"] == pytest.approx(1.6, rel=1e-12)
+    assert out["speedup_over_machine"] == pytest.approx(1.8 / 1.6, rel=1e-12)
     assert out["mix_cost_ratio"] == 2.0 and out["mix_statuses"] == {"ok": 10}
