@@ -24,6 +24,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from numba import njit
 
 ROOT = Path(__file__).resolve().parents[1]
 P1 = (0.0556, 0.05, 0.0, 0.0285, 0.0, 0.0184)
@@ -125,15 +126,25 @@ def ga_mix(n: int = 200, seed: int = 0) -> list[tuple]:
     return [tuple(map(float, row)) for row in both[rng.permutation(len(both))]]
 
 
-SPIN_TASKS, SPIN_N = 4, 400_000       # the machine baseline: 4 tasks of a fixed loop (~37 ms each on the 2-core VM)
+SPIN_TASKS, SPIN_N = 4, 20_000_000    # the machine baseline: 4 tasks of a fixed loop (~70 ms each on the 2-core VM)
 
 
-def spin(n: int) -> float:
-    """A fixed CPU-bound floating-point loop of n iterations, no jumpopt code: the machine's own work."""
+@njit(cache=True)               # calls nothing: Numba's own per-file cache check is exact for it (§8)
+def _spin_loop(n):
+    """A fixed compiled floating-point loop of n iterations that stays in registers (no memory traffic)."""
     s = 0.0
     for i in range(n):
         s += (i % 7) * 0.5 - s * 1e-9
     return s
+
+
+def spin(n: int) -> float:
+    """The machine's own work, no jumpopt code: the compiled loop, like a simulation CPU-bound and cache-resident.
+
+    Compiled, not a Python loop: the interpreter's loop measured 1.835 against 1.947 for this one (medians of 16
+    alternating rounds of 1 and 2 processes, 2-core VM), i.e. it scales worse than compiled work does.
+    """
+    return _spin_loop(n)
 
 
 def _spin_pool(workers: int):
