@@ -148,9 +148,10 @@ def spin(n: int) -> float:
 
 
 def _spin_pool(workers: int):
-    """A plain process pool of `workers` processes for the machine baseline."""
+    """A plain process pool of `workers` spawned processes (as the runner's) for the machine baseline."""
     import concurrent.futures
-    return concurrent.futures.ProcessPoolExecutor(max_workers=workers)
+    import multiprocessing
+    return concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
 
 
 def ga_throughput(n: int, repeats: int, workers=(1, 2)) -> dict:
