@@ -56,6 +56,18 @@ for name, (cfg, over) in json.loads(sys.argv[1]).items():
 out["total_s"] = time.perf_counter() - t0
 print(json.dumps(out))
 """
+# the same kernels compiled by `jumpopt compile` on two processes (simulate.precompile), into a fresh cache
+PARALLEL = """
+import json, sys, time
+t0 = time.perf_counter()
+from jumpopt.config import load_config, with_overrides
+from jumpopt.simulate.precompile import precompile
+if __name__ == "__main__":
+    configs = [with_overrides(load_config(r"{root}/configs/" + cfg), over) for cfg, over in json.loads(sys.argv[1]).values()]
+    r = precompile(configs, workers=2)
+    r["total_s"] = time.perf_counter() - t0
+    print(json.dumps(r))
+"""
 
 
 def configs_dir() -> Path:
@@ -234,16 +246,21 @@ def _by_status(sim, items, costs) -> dict:
 
 
 def compile_seconds(models) -> dict:
-    """Cold compile (fresh process, empty Numba cache) of the models' kernels, and warm import + first jump."""
+    """Cold compile (fresh process, empty Numba cache) of the models' kernels, the same on two processes
+    (`jumpopt compile`, another fresh cache, then the first jumps there), and warm import + first jump."""
     spec = json.dumps({m: {**MODELS, **COMPILE_ONLY}[m] for m in models})
     code = COMPILE.format(root=ROOT)
-    def run(env, spec) -> dict:
+    def run(env, spec, code=code) -> dict:
         p = subprocess.run([sys.executable, "-c", code, spec], env=env, capture_output=True, text=True, check=True)
         return json.loads(p.stdout.strip().splitlines()[-1])
 
     with tempfile.TemporaryDirectory() as cache:
         env = dict(os.environ, NUMBA_CACHE_DIR=os.path.join(cache, "numba"))
         cold = run(env, spec)
+        # the same kernels over two processes into another fresh cache, then the first jumps there (loads only)
+        env2 = dict(os.environ, NUMBA_CACHE_DIR=os.path.join(cache, "numba2"))
+        parallel = run(env2, spec, PARALLEL.format(root=ROOT))
+        parallel["then_first_jumps_s"] = run(env2, spec)["total_s"]
         # warm: both caches a normal install has, Numba's and Python's bytecode (in a temporary folder, and written
         # even where PYTHONDONTWRITEBYTECODE is set, as here, which recompiles every module of jumpopt per process);
         # one untimed run fills the bytecode cache, the median of three is reported
@@ -252,7 +269,7 @@ def compile_seconds(models) -> dict:
         hill = json.dumps({"hill-adaptive": MODELS["hill-adaptive"]})
         run(env, hill)
         warm = [run(env, hill)["total_s"] for _ in range(3)]
-    return {"cold_s": cold, "warm_import_and_first_jump_s": float(np.median(warm)),
+    return {"cold_s": cold, "parallel_2_processes": parallel, "warm_import_and_first_jump_s": float(np.median(warm)),
             "warm_best_s": float(min(warm))}
 
 
@@ -308,4 +325,8 @@ def format_report(r: dict) -> str:
         per = ", ".join(f"{k} {v:.1f} s" for k, v in c["cold_s"].items() if k not in ("import_s", "total_s"))
         lines.append(f"cold compile {c['cold_s']['total_s']:.1f} s ({per}); warm import + first jump "
                      f"{c['warm_import_and_first_jump_s']:.2f} s")
+        if "parallel_2_processes" in c:
+            q = c["parallel_2_processes"]
+            lines.append(f"cold compile on 2 processes (jumpopt compile) {q['total_s']:.1f} s ({q['wall_s']:.1f} s of "
+                         f"compile units), then the first jumps {q['then_first_jumps_s']:.2f} s (cache loads only)")
     return "\n".join(lines)

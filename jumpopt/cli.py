@@ -497,6 +497,30 @@ def cmd_bench(args) -> int:
     return 0
 
 
+def cmd_compile(args) -> int:
+    """jumpopt compile: fill the Numba cache with the configs' kernels (none given: every jump kernel), over processes."""
+    import os
+
+    from .simulate.precompile import all_jump_configs, precompile
+    workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
+    if workers < 1:
+        raise JumpoptError(f"--workers: expected a positive integer, got {workers}")
+    configs = [_load(p, args.set) for p in args.configs] if args.configs else None
+    if configs is None and args.set:
+        from .config import with_overrides
+        configs = [with_overrides(c, _overrides(args.set)) for c in all_jump_configs()]
+    where = os.environ.get("NUMBA_CACHE_DIR") or "the package's __pycache__ folders"
+    if not args.json:
+        print(f"compiling on {workers} process(es) into {where}", file=sys.stderr, flush=True)
+    def progress(label, seconds, done, total):
+        if not args.json:
+            print(f"[{done}/{total}] {label:26s} {seconds:6.1f} s", file=sys.stderr, flush=True)
+    report = precompile(configs, workers, progress)
+    print(json.dumps(report) if args.json else
+          f"{len(report['units'])} compile units in {report['wall_s']:.1f} s on {report['workers']} process(es)")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with all sub-commands."""
     parser = _Parser(prog="jumpopt", description="Squat-jump simulation and optimisation.")
@@ -635,6 +659,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--free", default="f,k11,k21,k22", help="free parameters, from f,k11,k21,k22,JF")
     p.add_argument("--json", action="store_true", help="print the result as one JSON object")
     p.set_defaults(func=cmd_pendulum_fit)
+
+    p = sub.add_parser("compile", help="compile (or load) the Numba kernels ahead of use, over processes")
+    p.add_argument("configs", nargs="*", metavar="CONFIG", help="jump configs (default: every jump kernel)")
+    p.add_argument("--workers", type=int, default=None, help="processes (default: the machine's cores)")
+    _add_set(p, "every config")
+    p.add_argument("--json", action="store_true", help="print the result as one JSON object")
+    p.set_defaults(func=cmd_compile)
 
     p = sub.add_parser("bench", help="speed: ms per jump of every CE model, GA throughput, compile time")
     p.add_argument("--models", metavar="M1,M2", help="hill-adaptive,hill-heun,huxley,huxley-fast,huxley-dm (default all)")

@@ -47,7 +47,15 @@ class Evaluator:
         return sim
 
     def warm(self) -> None:
-        """Build the Simulator and run the config's pattern once (compiles, or loads the Numba cache)."""
+        """Build the Simulator and run the config's pattern once (compiles, or loads the Numba cache).
+
+        On a cold cache the integrator kernel compiles in a second process while this one compiles the CE
+        (simulate.precompile.kernel_beside; docs/model.md §8.1).
+        """
+        if self.key not in _SIMULATORS:
+            from ..simulate.precompile import kernel_beside
+            with kernel_beside(self.config):
+                self.simulator()
         self.simulator().run(None, record=False)
 
     def __call__(self, switch_times) -> dict:
