@@ -61,8 +61,8 @@ def test_kernel_name_is_the_simulators_kernel(method):
 def test_units_are_distinct_and_queued_longest_first():
     """Every jump kernel: 3 integrator kernels (Heun's two in one unit) and 6 CE units, each CE once."""
     labels = [u.label for u in P.units(P.all_jump_configs())]
-    assert labels == ["kernel:dopri5", "ce:huxley-fast", "kernel:heun+heun_ranged", "ce:biophysical", "ce:huxley",
-                      "ce:huxley-dm", "ce:hill", "ce:biophysical-dm"]
+    assert labels == ["kernel:dopri5", "ce:huxley-fast", "ce:biophysical", "kernel:heun+heun_ranged", "ce:huxley-dm",
+                      "ce:huxley", "ce:hill", "ce:biophysical-dm"]
     hill = load_config(CONFIGS / "hill.toml")
     assert [u.label for u in P.units([hill, load_config(CONFIGS / "quick.toml")])] == ["kernel:dopri5", "ce:hill"]
     heun = with_overrides(hill, {"integrator.method": "heun"})

@@ -32,11 +32,11 @@ RANGED_CE = frozenset({"huxley"})
 # the integrator kernels by name (each compiled as its address form)
 KERNELS = ("dopri5", "heun", "heun_ranged")
 
-# cold-compile seconds of each unit, one process after another (2-core VM, docs/model.md §8.1): the queue's order
-# only, longest first; the first CE unit of a process also compiles the shared skeleton and set-up (~8 s)
-COST_S = {"kernel:dopri5": 15.0, "kernel:heun+heun_ranged": 9.2, "kernel:heun": 4.8, "kernel:heun_ranged": 4.4,
-          "ce:huxley-fast": 9.0,
-          "ce:biophysical": 8.4, "ce:huxley": 6.1, "ce:huxley-dm": 6.1, "ce:hill": 1.4, "ce:biophysical-dm": 0.4}
+# cold-compile seconds of each unit in `jumpopt bench`'s 2-process pass (2-core VM, 07:29, docs/model.md §8.1), the
+# CE units without the shared skeleton and set-up that the first of them compiles (~5 s): the queue's order only
+COST_S = {"kernel:dopri5": 12.3, "kernel:heun+heun_ranged": 7.5, "kernel:heun": 4.8, "kernel:heun_ranged": 4.4,
+          "ce:huxley-fast": 9.0, "ce:biophysical": 8.2, "ce:huxley-dm": 6.5, "ce:huxley": 4.7, "ce:hill": 1.5,
+          "ce:biophysical-dm": 0.6}
 
 
 class Unit(NamedTuple):
