@@ -298,6 +298,9 @@ def cmd_study(args) -> int:
         cols = ["study", "dx", "dt", "bins_per_muscle", "height", "height_error", "takeoff_time", "takeoff_error",
                 "balance_max", "status", "seconds"]
     else:
+        unknown = [p for p in args.only or [] if p not in studies.PATTERNS]
+        if unknown:     # checked here, not by argparse, so that parsing imports no study (it compiles kernels)
+            raise JumpoptError(f"--only: unknown pattern {unknown[0]!r} (expected some of {', '.join(studies.PATTERNS)})")
         reference = _load(args.reference, args.set)
         solvers = {c.model.muscle: c for c in (_load(path, args.set) for path in args.solvers)}
         patterns = {k: v for k, v in studies.PATTERNS.items() if not args.only or k in args.only}
@@ -599,8 +602,7 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--reference", default="configs/huxley.toml")
     q.add_argument("--solvers", nargs="+", default=["configs/huxley-fast.toml", "configs/huxley-dm.toml"])
     q.add_argument("--pattern", action="append", metavar="T1,...,T6", help="another switch-time pattern (s)")
-    q.add_argument("--only", nargs="+", choices=sorted(__import__("jumpopt.studies").studies.PATTERNS),
-                   help="use only these built-in patterns")
+    q.add_argument("--only", nargs="+", metavar="P", help="use only these built-in patterns (P1, P4, P7)")
     q.add_argument("--out", default="runs/studies", help="folder for accuracy.parquet and .png")
     q.add_argument("--no-progress", action="store_true")
     _add_set(q, "the reference and every solver config")

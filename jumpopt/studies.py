@@ -18,7 +18,7 @@ import pandas as pd
 
 from .config import MUSCLES, Config, load_config, with_overrides
 from .errors import ConfigError
-from .simulate import Simulator, ce_huxley
+from .simulate import Simulator
 
 PATTERNS = {
     "P1": (0.0556, 0.05, 0.0, 0.0285, 0.0, 0.0184),   # the Hill config's default pattern
@@ -47,6 +47,9 @@ def convergence_study(config: Config, switch_times=None, dxs=(0.005, 0.01, 0.02,
     if config.model.muscle != "huxley":
         raise ConfigError(f"model.muscle: the convergence study needs 'huxley', got {config.model.muscle!r}")
     T = config.stimulation.switch_times if switch_times is None else tuple(switch_times)
+    # imported here: importing it compiles (or loads) the reference CE's kernels
+    from .simulate import ce_huxley
+
     base = with_overrides(config, {"integrator.method": "heun"})
     runs = [("dx", dx, base.integrator.dt) for dx in dxs] + [("dt", base.huxley.dx, dt) for dt in dts]
     rows = []

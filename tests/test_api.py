@@ -71,6 +71,17 @@ def test_a_hill_jump_imports_and_loads_only_the_hill_kernels():
     assert counts == "1 0 0 0 0 0"
 
 
+def test_the_command_line_parser_imports_no_kernel():
+    """Building and using the CLI's parser imports neither numba nor pandas nor any CE module (it once imported
+    jumpopt.studies for --only's choices, which compiled or loaded the Huxley reference CE at every command)."""
+    out = fresh("import sys; from jumpopt.cli import build_parser; "
+                "build_parser().parse_args(['optimize', 'configs/quick.toml']); "
+                "build_parser().parse_args(['study', 'accuracy', '--only', 'P1']); "
+                "print(sorted(m for m in sys.modules if m.split('.')[0] in ('numba', 'pandas') "
+                "or m.startswith(('jumpopt.simulate', 'jumpopt.studies'))))")
+    assert out == "[]"
+
+
 def test_validating_a_config_compiles_nothing():
     """In a fresh interpreter, after jumpopt.load_config of every shipped jump config, numba is not imported.
 

@@ -122,3 +122,7 @@ def test_compile_cli_errors():
                            (["nope.toml"], "nope.toml: config file not found")):
         p = subprocess.run([sys.executable, "-m", "jumpopt.cli", "compile", *args], capture_output=True, text=True)
         assert p.returncode == 2 and expected in p.stderr and len(p.stderr.strip().splitlines()) == 1
+    for args, expected in ((["study", "accuracy", "--only", "P9"], "--only: unknown pattern 'P9' (expected some of "
+                                                                     "P1, P4, P7)"),):
+        p = subprocess.run([sys.executable, "-m", "jumpopt.cli", *args], capture_output=True, text=True)
+        assert p.returncode == 2 and expected in p.stderr and len(p.stderr.strip().splitlines()) == 1

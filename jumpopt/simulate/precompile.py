@@ -16,10 +16,10 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import signal
 import subprocess
 import sys
 import time
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from contextlib import contextmanager
 from typing import NamedTuple
 
@@ -104,8 +104,8 @@ def precompile(configs=None, workers: int = 2, progress=None) -> dict:
     """Compile the kernels of the configs (None: every jump kernel) over `workers` spawned processes.
 
     Returns {"wall_s", "workers", "units": {label: seconds}}; progress(label, seconds, done, total) after each unit.
-    workers = 1 compiles in this process. Ctrl-C cancels the units not started (the cache stays valid: Numba
-    writes each entry whole).
+    workers = 1 compiles in this process. Ctrl-C stops the processes (the cache stays valid: Numba writes each
+    entry whole).
     """
     todo = units(all_jump_configs() if configs is None else configs)
     if workers < 1:
@@ -123,19 +123,32 @@ def precompile(configs=None, workers: int = 2, progress=None) -> dict:
         for i, u in enumerate(todo):
             report(i, compile_unit(u)[1])
     else:
-        pool = ProcessPoolExecutor(min(workers, len(todo)), mp_context=multiprocessing.get_context("spawn"))
+        # spawned processes that leave Ctrl-C to this one, which then stops them (Numba writes each cache entry
+        # whole, by a rename, so a stopped compile leaves no broken entry); units handed out in order, one at a time
+        pool = multiprocessing.get_context("spawn").Pool(min(workers, len(todo)), initializer=_leave_sigint)
         try:
-            # submitted in order, longest first; a free process takes the next
-            futures = {pool.submit(compile_unit, u): i for i, u in enumerate(todo)}
-            pending = set(futures)
-            while pending:
-                finished, pending = wait(pending, return_when=FIRST_COMPLETED)
-                for f in finished:
-                    report(futures[f], f.result()[1])
+            for i, seconds, _ in pool.imap_unordered(_compile_indexed, list(enumerate(todo)), chunksize=1):
+                report(i, seconds)
+            pool.close()
+        except BaseException:
+            pool.terminate()
+            raise
         finally:
-            pool.shutdown(wait=True, cancel_futures=True)
+            pool.join()
     return {"wall_s": round(time.perf_counter() - t0, 3), "workers": workers,
             "units": {labels[i]: done[i] for i in range(len(todo)) if i in done}}
+
+
+def _leave_sigint() -> None:
+    """Pool worker start: ignore SIGINT (Ctrl-C is the parent's, which stops the pool)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _compile_indexed(item):
+    """compile_unit of an (index, unit) pair: (index, seconds, pid)."""
+    i, unit = item
+    _, seconds, pid = compile_unit(unit)
+    return i, seconds, pid
 
 
 def _unique_labels(todo) -> list[str]:
@@ -180,8 +193,8 @@ def kernel_beside(config: Config):
         return
     try:
         yield
-    except BaseException:
-        helper.kill()
-        raise
-    finally:
         helper.wait()
+    except BaseException:                # the body's error, or Ctrl-C while waiting: stop the helper
+        helper.kill()
+        helper.wait()
+        raise
