@@ -185,8 +185,11 @@ def kernel_beside(config: Config):
         yield
         return
     code = "import sys; from jumpopt.simulate.precompile import compile_unit, Unit; compile_unit(Unit('kernel', sys.argv[1], None))"
+    # the helper imports this jumpopt (the folder that holds the package first on its path), wherever it came from
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in (root, os.environ.get("PYTHONPATH")) if p))
     try:
-        helper = subprocess.Popen([sys.executable, "-c", code, kernel_name(config)],
+        helper = subprocess.Popen([sys.executable, "-c", code, kernel_name(config)], env=env,
                                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     except OSError:                      # no second process here: the first run compiles the kernel
         yield
