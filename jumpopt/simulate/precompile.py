@@ -10,7 +10,7 @@ later run loads every kernel, as after a serial compile: the cached code is the 
 `precompile` runs the units longest first (`COST_S`, measured, only an order) over spawned processes, each unit
 a task, so that the cold compile of all seven jump kernels takes about half its serial time on two cores
 (`jumpopt compile`). `kernel_beside` is the same for one config: the run layer builds its Simulator (the CE)
-while a spawned process compiles the integrator kernel, when the cache does not hold it.
+while a second interpreter compiles the integrator kernel, when the cache does not hold it.
 """
 from __future__ import annotations
 
@@ -119,7 +119,7 @@ def precompile(configs=None, workers: int = 2, progress=None) -> dict:
         if progress is not None:
             progress(labels[i], seconds, len(done), len(todo))
 
-    if workers == 1 or len(todo) == 1:
+    if workers == 1 or len(todo) <= 1:
         for i, u in enumerate(todo):
             report(i, compile_unit(u)[1])
     else:
@@ -180,8 +180,8 @@ def kernel_beside(config: Config):
     the first run in this process. If the body raises, the helper is stopped (Numba writes each entry whole).
     """
     from . import integrators
-    names = kernel_name(config).split("+")
-    if multiprocessing.current_process().daemon or all(is_cached(integrators.ADDRESS_KERNELS[n]) for n in names):
+    name = kernel_name(config)
+    if multiprocessing.current_process().daemon or is_cached(integrators.ADDRESS_KERNELS[name]):
         yield
         return
     code = "import sys; from jumpopt.simulate.precompile import compile_unit, Unit; compile_unit(Unit('kernel', sys.argv[1], None))"
@@ -189,7 +189,7 @@ def kernel_beside(config: Config):
     root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in (root, os.environ.get("PYTHONPATH")) if p))
     try:
-        helper = subprocess.Popen([sys.executable, "-c", code, kernel_name(config)], env=env,
+        helper = subprocess.Popen([sys.executable, "-c", code, name], env=env,
                                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     except OSError:                      # no second process here: the first run compiles the kernel
         yield
