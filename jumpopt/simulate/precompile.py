@@ -29,9 +29,6 @@ from ..model.ce_options import CE_TABLE
 # the CE models whose setup asks for the ranged Heun kernel (CESetup.dy_ranges; tests/test_precompile.py checks it)
 RANGED_CE = frozenset({"huxley"})
 
-# the integrator kernels by name (each compiled as its address form)
-KERNELS = ("dopri5", "heun", "heun_ranged")
-
 # cold-compile seconds of each unit in `jumpopt bench`'s 2-process pass (2-core VM, 07:29, docs/model.md §8.1), the
 # CE units without the shared skeleton and set-up that the first of them compiles (~5 s): the queue's order only
 COST_S = {"kernel:dopri5": 12.3, "kernel:heun+heun_ranged": 7.5, "kernel:heun": 4.8, "kernel:heun_ranged": 4.4,
@@ -53,10 +50,10 @@ class Unit(NamedTuple):
 
 
 def kernel_name(config: Config) -> str:
-    """The integrator kernel a config's Simulator runs (as Method.kernel_for with the CE's CESetup.dy_ranges)."""
-    ranged = config.model.muscle in RANGED_CE
-    return "heun_ranged" if config.integrator.method == "heun" and ranged else (
-        "heun" if config.integrator.method == "heun" else "dopri5")
+    """The integrator kernel a config's Simulator runs: the method registry's, ranged for a RANGED_CE model."""
+    from . import integrators  # its kernels compile only when asked for (address_kernel)
+    method = integrators.METHODS[config.integrator.method]
+    return method.kernel_for(config.model.muscle in RANGED_CE).py_func.__name__
 
 
 def all_jump_configs() -> list[Config]:
@@ -78,7 +75,7 @@ def units(configs) -> list[Unit]:
     for c in configs:
         kernels.setdefault(kernel_name(c), None)
         ces.setdefault((c.model, c.initial_state), Unit("ce", c.model.muscle, c))
-    names = [k for k in KERNELS if k in kernels]
+    names = list(kernels)
     if "heun" in names and "heun_ranged" in names:
         names = [k for k in names if k not in ("heun", "heun_ranged")] + ["heun+heun_ranged"]
     def by_cost(us):
