@@ -435,6 +435,36 @@ def migrate_legacy(data: dict) -> dict:
     return data
 
 
+# the top-level keys of the pendulum test's config (`pendulum.config.PendulumConfig`, whose package compiles its
+# kernels when imported; tests/test_config.py checks that the two agree)
+PENDULUM_KEYS = frozenset({"name", "ce", "activation", "theta0", "couplers", "protocol", "biophysical", "hill",
+                           "numerics"})
+
+
+def _task_keys() -> dict:
+    """Each task's top-level config keys and the command that reads its files: {task: (keys, command)}."""
+    def keys(cls):
+        return frozenset(f.name for f in dataclasses.fields(cls) if not f.metadata.get("internal"))
+    return {"jump": (keys(Config), "jumpopt simulate / optimize"), "pendulum-test": (PENDULUM_KEYS, "jumpopt pendulum"),
+            "fibre": (keys(FibreConfig), "jumpopt fibre")}
+
+
+def check_task(data: dict, task: str) -> None:
+    """Raise a ConfigError naming the task when the TOML dict is another task's config, not a `task` config.
+
+    A dict is another task's when some top-level key is unknown to `task` and every key is known to the other
+    task (e.g. a pendulum-test file, with `theta0` and `[protocol]`, given to `jumpopt optimize`).
+    """
+    tasks = _task_keys()
+    keys, known = set(data), tasks[task][0]
+    if keys <= known:
+        return
+    for name, (other, command) in tasks.items():
+        if name != task and keys <= other:
+            raise ConfigError(f"a {name} config, not a {task} config ({', '.join(sorted(keys - known))} are "
+                              f"{name} keys); run it with `{command}`")
+
+
 def from_dict(data: dict, base_dir: str | Path = ".") -> Config:
     """Build and validate a Config from a plain dict (as read from TOML; older [ga] keys migrated)."""
     config = dataclasses.replace(_build(Config, migrate_legacy(data), ""), base_dir=str(base_dir))
@@ -456,6 +486,7 @@ def load_config(path: str | Path) -> Config:
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML ({exc})") from None
     try:
+        check_task(data, "jump")
         return from_dict(data, base_dir=path.resolve().parent)
     except ConfigError as exc:
         raise ConfigError(f"{path}: {exc}") from None
@@ -668,9 +699,9 @@ class FibreConfig:
         self.biophysical.validate("biophysical")
 
 
-def load_task_config(cls, path: str | Path | None = None, overrides: dict | None = None):
-    """A task config of dataclass `cls` (fibre, pendulum) from a TOML file (None: defaults) with dotted
-    overrides; validated, errors name the file and key."""
+def load_task_config(cls, task: str, path: str | Path | None = None, overrides: dict | None = None):
+    """A config of dataclass `cls` for `task` ("fibre", "pendulum-test") from a TOML file (None: defaults) with
+    dotted overrides; validated, errors name the file and key (or the task, for another task's file)."""
     data, base = {}, Path(".")
     if path is not None:
         path = Path(path)
@@ -692,6 +723,7 @@ def load_task_config(cls, path: str | Path | None = None, overrides: dict | None
                 raise ConfigError(f"{key}: {part} is not a section")
         node[parts[-1]] = list(value) if isinstance(value, tuple) else value
     try:
+        check_task(data, task)
         config = dataclasses.replace(_build(cls, data, ""), base_dir=str(base))
         config.validate()
     except ConfigError as exc:
@@ -701,4 +733,4 @@ def load_task_config(cls, path: str | Path | None = None, overrides: dict | None
 
 def load_fibre_config(path: str | Path | None = None, overrides: dict | None = None) -> FibreConfig:
     """A FibreConfig from a TOML file (None: defaults) with dotted overrides; errors name the file and key."""
-    return load_task_config(FibreConfig, path, overrides)
+    return load_task_config(FibreConfig, "fibre", path, overrides)

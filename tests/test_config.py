@@ -1,4 +1,6 @@
 """The config schema: strict loading with one-line errors, overrides, the resolved copy and its hash."""
+import dataclasses
+
 import pytest
 
 from jumpopt.config import (
@@ -46,6 +48,29 @@ def test_missing_and_invalid_files(tmp_path):
     bad.write_text("[model\n")
     with pytest.raises(ConfigError, match="bad.toml: not valid TOML"):
         load_config(bad)
+
+
+def test_a_config_of_another_task_names_the_task(tmp_path):
+    """A pendulum-test file given to a jump command, and a jump file to the pendulum and fibre tasks: one line
+    naming the file, the task and its command; a jump file's unknown key is still the key's error."""
+    from jumpopt.config import load_fibre_config
+    from jumpopt.pendulum import load_pendulum_config
+    pendulum, jump = CONFIGS / "pendulum-cp.toml", CONFIGS / "hill.toml"
+    with pytest.raises(ConfigError) as err:
+        load_config(pendulum)
+    message = str(err.value)
+    assert message.startswith(f"{pendulum}: a pendulum-test config, not a jump config (")
+    assert "protocol, theta0 are pendulum-test keys" in message and "`jumpopt pendulum`" in message
+    for load, task in ((load_pendulum_config, "pendulum-test"), (load_fibre_config, "fibre")):
+        with pytest.raises(ConfigError, match=f"hill.toml: a jump config, not a {task} config .*jumpopt simulate"):
+            load(jump)
+    from jumpopt.config import PENDULUM_KEYS
+    from jumpopt.pendulum.config import PendulumConfig
+    assert PENDULUM_KEYS == {f.name for f in dataclasses.fields(PendulumConfig) if not f.metadata.get("internal")}
+    typo = tmp_path / "typo.toml"
+    typo.write_text("theta0 = 0.1\n" + jump.read_text())       # a jump file with one pendulum key is a jump file
+    with pytest.raises(ConfigError, match="typo.toml: theta0: unknown key"):
+        load_config(typo)
 
 
 def test_defaults_and_types(hill_config):

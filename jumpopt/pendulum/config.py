@@ -108,4 +108,4 @@ class PendulumConfig:
 
 def load_pendulum_config(path: str | Path | None = None, overrides: dict | None = None) -> PendulumConfig:
     """A PendulumConfig from a TOML file (None: defaults) with dotted overrides; errors name the file and key."""
-    return load_task_config(PendulumConfig, path, overrides)
+    return load_task_config(PendulumConfig, "pendulum-test", path, overrides)
