@@ -228,7 +228,8 @@ def plot_fit(fit: BioFit, bp, path, ca: float = 31.6227766016838):
     ax.set_title(f"Steady F-v, RMS = {fit.rms:.4f} F0", fontsize=9)
     ax.legend(fontsize=7, loc="upper left")
     fig.tight_layout()
-    fig.savefig(path, dpi=150)
+    from .io import write_figure_atomic
+    write_figure_atomic(path, fig, dpi=150)
     plt.close(fig)
     return path
 
@@ -324,7 +325,6 @@ def plot_curves(curves: dict, hill: dict, path):
     """The three curves (points) and their fitted Hill forms (lines), saved to path (PNG)."""
     from .analysis.figures import _pyplot
     from .crossbridge import hill_fv_target
-    from .io import _atomic_write
     plt = _pyplot()
     fig, axes = plt.subplots(1, 3, figsize=(13, 3.8))
     x = np.asarray(curves["fl"]["x"])
@@ -350,6 +350,7 @@ def plot_curves(curves: dict, hill: dict, path):
     axes[2].set_ylabel("F / F(pCa 4.5)")
     axes[2].invert_xaxis()
     fig.tight_layout()
-    _atomic_write(path, lambda fh: fig.savefig(fh, format="png", dpi=120))
+    from .io import write_figure_atomic
+    write_figure_atomic(path, fig, dpi=120)
     plt.close(fig)
     return path

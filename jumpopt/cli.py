@@ -21,6 +21,34 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
+def _as_argument(check, *args):
+    """check(*args), its JumpoptError raised as argparse's type error (one line naming the option, exit code 2)."""
+    try:
+        return check(*args)
+    except JumpoptError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def _out_file(text: str) -> Path:
+    """argparse type of an output file (--out): a path that can be written, checked before any work."""
+    from .io import check_writable
+    return _as_argument(check_writable, text)
+
+
+def _out_figure(text: str) -> Path:
+    """argparse type of a figure (--plot): a writable path whose suffix names a figure format (none: PNG)."""
+    from .io import figure_format
+    path = _out_file(text)
+    _as_argument(figure_format, path)
+    return path
+
+
+def _out_folder(text: str) -> Path:
+    """argparse type of an output folder (a study's --out): a folder that exists or can be made."""
+    from .io import check_writable
+    return _as_argument(check_writable, text, True)
+
+
 def _floats(text: str, n: int, name: str) -> list[float]:
     """Parse a comma-separated list of n numbers."""
     try:
@@ -372,8 +400,8 @@ def _plot_fibre(report: dict, traj, path) -> None:
         ax.set_ylabel("force (F0)")
     fig.suptitle(f"{report['ce']}: {report['protocol']}")
     fig.tight_layout()
-    from .io import _atomic_write
-    _atomic_write(path, lambda fh: fig.savefig(fh, format="png", dpi=120))
+    from .io import write_figure_atomic
+    write_figure_atomic(path, fig, dpi=120)
     plt.close(fig)
 
 
@@ -440,8 +468,8 @@ def _plot_pendulum(report: dict, traj, path) -> None:
     ax.set_title(title)
     ax.legend(loc="lower right")
     fig.tight_layout()
-    from .io import _atomic_write
-    _atomic_write(path, lambda fh: fig.savefig(fh, format="png", dpi=120))
+    from .io import write_figure_atomic
+    write_figure_atomic(path, fig, dpi=120)
     plt.close(fig)
 
 
@@ -535,15 +563,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--integrator", choices=("heun", "adaptive"))
     p.add_argument("--dt", type=float, help="Heun step (s)")
     p.add_argument("--switch-mode", choices=("stage", "breakpoint"))
-    p.add_argument("--out", type=Path, help="write the trajectory as parquet")
-    p.add_argument("--plot", type=Path, help="draw stick figures, GRF and muscle forces (PNG)")
+    p.add_argument("--out", type=_out_file, help="write the trajectory as parquet")
+    p.add_argument("--plot", type=_out_figure, help="draw stick figures, GRF and muscle forces (PNG)")
     p.add_argument("--json", action="store_true", help="print the result's scalar fields as one JSON object")
     _add_set(p)
     p.set_defaults(func=cmd_simulate)
 
     p = sub.add_parser("fit-fv", help="fit the Huxley rates f1, g2, g3 to the Hill F-v curve")
     p.add_argument("config")
-    p.add_argument("--plot", type=Path, help="draw Hill vs Huxley F-v (the 2019 paper's Fig. 1)")
+    p.add_argument("--plot", type=_out_figure, help="draw Hill vs Huxley F-v (the 2019 paper's Fig. 1)")
     p.add_argument("--json", action="store_true")
     p.add_argument("--eps", type=float, default=0.05, help="smoothing half-width (h)")
     p.add_argument("--v-min", type=float, default=-12.0, help="lowest velocity (lce_opt/s)")
@@ -557,8 +585,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("fit-hill", help="Hill curves (F-L, steady F-v, F-pCa) from a biophysical parameter set")
     p.add_argument("--params", default="tutorial", help="parameter set: tutorial or a TOML file")
-    p.add_argument("--out", type=Path, help="write the curves as a CSV table (curve, x, force, force_norm)")
-    p.add_argument("--plot", type=Path, help="draw the curves and the fitted Hill forms (PNG)")
+    p.add_argument("--out", type=_out_file, help="write the curves as a CSV table (curve, x, force, force_norm)")
+    p.add_argument("--plot", type=_out_figure, help="draw the curves and the fitted Hill forms (PNG)")
     p.add_argument("--json", action="store_true", help="print the curves and the fitted parameters as JSON")
     p.set_defaults(func=cmd_fit_hill)
 
@@ -584,7 +612,7 @@ def build_parser() -> argparse.ArgumentParser:
     studies_sub = p.add_subparsers(dest="study", required=True, parser_class=_Parser)
     q = studies_sub.add_parser("convergence", help="reference Huxley solver: one jump against dx and dt")
     q.add_argument("config", help="a config with muscle = 'huxley' (e.g. configs/huxley.toml)")
-    q.add_argument("--out", default="runs/studies", help="folder for convergence.parquet and .png")
+    q.add_argument("--out", type=_out_folder, default="runs/studies", help="folder for convergence.parquet and .png")
     q.add_argument("--no-progress", action="store_true")
     _add_set(q)
     q.set_defaults(func=cmd_study)
@@ -594,7 +622,8 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--max-evaluations", type=int, default=20000, metavar="N", help="simulations per run")
     q.add_argument("--executor", help="serial, process or dask (run.executor)")
     q.add_argument("--workers", type=int, help="worker processes (run.workers; 0: all CPUs)")
-    q.add_argument("--out", default="runs/studies", help="folder for optimizers.parquet, optimizers_runs.parquet, .png")
+    q.add_argument("--out", type=_out_folder, default="runs/studies",
+                   help="folder for optimizers.parquet, optimizers_runs.parquet, .png")
     q.add_argument("--no-progress", action="store_true")
     _add_set(q)
     q.set_defaults(func=cmd_study)
@@ -603,7 +632,7 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--solvers", nargs="+", default=["configs/huxley-fast.toml", "configs/huxley-dm.toml"])
     q.add_argument("--pattern", action="append", metavar="T1,...,T6", help="another switch-time pattern (s)")
     q.add_argument("--only", nargs="+", metavar="P", help="use only these built-in patterns (P1, P4, P7)")
-    q.add_argument("--out", default="runs/studies", help="folder for accuracy.parquet and .png")
+    q.add_argument("--out", type=_out_folder, default="runs/studies", help="folder for accuracy.parquet and .png")
     q.add_argument("--no-progress", action="store_true")
     _add_set(q, "the reference and every solver config")
     q.set_defaults(func=cmd_study)
@@ -641,8 +670,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a field, e.g. protocol.isi=0.1")
     p.add_argument("--muscle", help="jump muscle of the hill/huxley fibre (default vas)")
     p.add_argument("--lengths", metavar="L1,L2,...", help="isometric lengths (L0 from the reference length)")
-    p.add_argument("--out", type=Path, help="write the trajectory as parquet")
-    p.add_argument("--plot", type=Path, help="draw the force (PNG)")
+    p.add_argument("--out", type=_out_file, help="write the trajectory as parquet")
+    p.add_argument("--plot", type=_out_figure, help="draw the force (PNG)")
     p.add_argument("--json", action="store_true", help="print the result as one JSON object")
     p.add_argument("--details", action="store_true", help="JSON: add the stretch onsets (stiffness, force, Q0)")
     p.set_defaults(func=cmd_fibre)
@@ -652,8 +681,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--ce", help="CE model: hill or biophysical-dm (default: the config's ce)")
     p.add_argument("--condition", default="both", help="regular, premovement or both (default both)")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a field, e.g. activation=0.06")
-    p.add_argument("--out", type=Path, help="write the release trajectories as parquet")
-    p.add_argument("--plot", type=Path, help="draw the shank angle against time (PNG)")
+    p.add_argument("--out", type=_out_file, help="write the release trajectories as parquet")
+    p.add_argument("--plot", type=_out_figure, help="draw the shank angle against time (PNG)")
     p.add_argument("--json", action="store_true", help="print the result as one JSON object")
     p.set_defaults(func=cmd_pendulum)
 

@@ -386,7 +386,8 @@ def plot_fv(fit: FitResult, path):
     ax.set_title(f"Steady F-v, eps = {fit.eps:g} h, RMS = {fit.rms:.4f} F0", fontsize=9)
     ax.legend(fontsize=8, loc="upper left")
     fig.tight_layout()
-    fig.savefig(path, dpi=150)
+    from .io import write_figure_atomic
+    write_figure_atomic(path, fig, dpi=150)
     plt.close(fig)
     return path
 

@@ -5,18 +5,46 @@ import json
 import os
 import tempfile
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import pandas as pd
+from .errors import JumpoptError
+
+# pandas is imported where it is used: the command line imports this module before it parses (check_writable)
+if TYPE_CHECKING:
+    import pandas as pd
 
 _UMASK = os.umask(0)
 os.umask(_UMASK)
 
 
-def _atomic_write(path: Path, write) -> Path:
-    """Call write(fileobj) on a temporary file beside path, then rename it onto path."""
+def check_writable(path, folder: bool = False) -> Path:
+    """The path if a file (folder=True: a folder) can be written there, else a JumpoptError naming it and why.
+
+    Checked before long work, so that a bad output path fails at once: the path is not a folder (a file) or a file
+    (a folder), and its nearest existing folder is one this process may write in (the rest is created).
+    """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    want, other = ("folder", "file") if folder else ("file", "folder")
+    if path.exists() and path.is_dir() != folder:
+        raise JumpoptError(f"{path}: expected a {want}, found a {other}")
+    for p in (path if folder else path.parent, *(path if folder else path.parent).parents):
+        if p.exists():
+            if not p.is_dir():
+                raise JumpoptError(f"{path}: cannot write here, {p} is a file")
+            if not os.access(p, os.W_OK | os.X_OK):
+                raise JumpoptError(f"{path}: cannot write here, {p} is not writable")
+            break
+    return path
+
+
+def _atomic_write(path: Path, write) -> Path:
+    """Call write(fileobj) on a temporary file beside path, then rename it onto path (errors name the path)."""
+    path = Path(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    except OSError as exc:
+        raise JumpoptError(f"{path}: cannot write ({exc.strerror or exc})") from exc
     try:
         with os.fdopen(fd, "wb") as fh:
             write(fh)
@@ -24,11 +52,31 @@ def _atomic_write(path: Path, write) -> Path:
             os.fsync(fh.fileno())
         os.chmod(tmp, 0o666 & ~_UMASK)        # mkstemp creates 0600; give the file the usual mode
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         if os.path.exists(tmp):
             os.unlink(tmp)
+        if isinstance(exc, OSError):       # a full disk, a folder at the path, ...: the user's, in one line
+            raise JumpoptError(f"{path}: cannot write ({exc.strerror or exc})") from exc
         raise
     return path
+
+
+# figure formats by file suffix (matplotlib's Agg, PDF, SVG and PS backends); a path without a suffix is PNG
+FIGURE_FORMATS = ("png", "pdf", "svg", "eps", "ps", "jpg", "jpeg", "tif", "tiff", "webp")
+
+
+def figure_format(path) -> str:
+    """The figure format of a path's suffix (none: png); a JumpoptError for another suffix."""
+    fmt = Path(path).suffix[1:].lower() or "png"
+    if fmt not in FIGURE_FORMATS:
+        raise JumpoptError(f"{path}: unknown figure format {fmt!r} (expected one of {', '.join(FIGURE_FORMATS)})")
+    return fmt
+
+
+def write_figure_atomic(path, fig, dpi: int) -> Path:
+    """Save a matplotlib figure atomically, in the format of the path's suffix (figure_format)."""
+    fmt = figure_format(path)
+    return _atomic_write(path, lambda fh: fig.savefig(fh, format=fmt, dpi=dpi))
 
 
 def write_bytes_atomic(path, data: bytes) -> Path:
@@ -64,4 +112,5 @@ def write_columns_atomic(path, columns: dict) -> Path:
 
 def read_parquet(path) -> pd.DataFrame:
     """Read a parquet file."""
+    import pandas as pd
     return pd.read_parquet(path, engine="pyarrow")

@@ -18,6 +18,7 @@ import pandas as pd
 
 from .config import MUSCLES, Config, load_config, with_overrides
 from .errors import ConfigError
+from .io import write_figure_atomic
 from .simulate import Simulator
 
 PATTERNS = {
@@ -115,7 +116,7 @@ def plot_convergence(table: pd.DataFrame, path) -> Path:
         ax.set_xlabel("dx (h)" if kind == "dx" else "dt (s)")
         ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    write_figure_atomic(path, fig, dpi=110)
     plt.close(fig)
     return Path(path)
 
@@ -134,7 +135,7 @@ def plot_accuracy(table: pd.DataFrame, path) -> Path:
     ax.set_yscale("log")
     ax.legend(ncol=6, fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    write_figure_atomic(path, fig, dpi=110)
     plt.close(fig)
     return Path(path)
 
@@ -286,6 +287,6 @@ def plot_optimizers(summary: pd.DataFrame, path) -> Path:
     ax.legend()
     ax.grid(True, alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    write_figure_atomic(path, fig, dpi=120)
     plt.close(fig)
     return Path(path)

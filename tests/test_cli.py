@@ -69,6 +69,39 @@ def test_errors_are_one_line_exit_2(args, needle):
     assert "Traceback" not in p.stderr and len(p.stderr.strip().splitlines()) == 1
 
 
+def test_bad_output_paths_fail_before_any_work(tmp_path):
+    """An --out or --plot that cannot be written (a file on its path, a folder at it, an unknown figure suffix) and a
+    study folder that is a file: one line naming the path, exit code 2, before the simulation; nothing is created."""
+    afile = tmp_path / "afile"
+    afile.write_text("not a folder")
+    hill = str(CONFIGS / "hill.toml")
+    cases = [
+        (("simulate", hill, "--out", str(afile / "x.parquet")), f"argument --out: {afile / 'x.parquet'}: cannot "
+                                                                  f"write here, {afile} is a file"),
+        (("simulate", hill, "--out", str(tmp_path)), f"argument --out: {tmp_path}: expected a file, found a folder"),
+        (("simulate", hill, "--plot", str(tmp_path / "fig.txt")), "unknown figure format 'txt' (expected one of png"),
+        (("pendulum", str(CONFIGS / "pendulum-td.toml"), "--plot", str(afile / "p.png")), f"{afile} is a file"),
+        (("study", "convergence", str(CONFIGS / "huxley.toml"), "--out", str(afile)), "expected a folder, found a file"),
+    ]
+    for args, needle in cases:
+        p = run(*args)
+        assert p.returncode == 2, args
+        assert needle in p.stderr and len(p.stderr.strip().splitlines()) == 1, p.stderr
+        assert p.stdout == ""                       # no simulation ran
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["afile"] and afile.read_text() == "not a folder"
+
+
+def test_plot_suffix_picks_the_format(tmp_path):
+    """--plot writes the format its suffix names (SVG here; PNG without a suffix), atomically (no temporary left)."""
+    svg, bare = tmp_path / "jump.svg", tmp_path / "jump"
+    for path in (svg, bare):
+        p = run("simulate", str(CONFIGS / "hill.toml"), "--plot", str(path))
+        assert p.returncode == 0, p.stderr
+    assert svg.read_text()[:200].lstrip().startswith("<?xml") and "<svg" in svg.read_text()[:2000]
+    assert bare.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["jump", "jump.svg"]
+
+
 def test_fit_fv_json():
     """`jumpopt fit-fv` recovers the 2019 rates within 1 % and reports the RMS misfit."""
     p = run("fit-fv", str(CONFIGS / "hill.toml"), "--json")

@@ -5,6 +5,7 @@ import numpy as np
 
 from .._optional import require
 from ..config import MUSCLES
+from ..io import write_figure_atomic
 
 
 def _pyplot(what: str = "plotting"):
@@ -63,6 +64,6 @@ def plot_jump(traj, lengths, path, title: str = "", n_sticks: int = 8):
     if title:
         fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    write_figure_atomic(path, fig, dpi=110)
     plt.close(fig)
     return path

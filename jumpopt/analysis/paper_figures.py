@@ -152,9 +152,9 @@ def fig7_nx(study, ax=None, n_curves: int = 12):
 
 
 def _save(fig, path) -> Path:
-    from ..io import _atomic_write
+    from ..io import write_figure_atomic
     fig.tight_layout()
-    _atomic_write(Path(path), lambda fh: fig.savefig(fh, format="png", dpi=110))
+    write_figure_atomic(path, fig, dpi=110)
     _pyplot().close(fig)
     return Path(path)
 
