@@ -43,10 +43,11 @@ def _out_figure(text: str) -> Path:
     return path
 
 
-def _out_folder(text: str) -> Path:
-    """argparse type of an output folder (a study's --out): a folder that exists or can be made."""
+def _out_folder(text: str) -> str:
+    """argparse type of an output folder (--runs-dir, a study's --out): one that exists or can be made (the text)."""
     from .io import check_writable
-    return _as_argument(check_writable, text, True)
+    _as_argument(check_writable, text, True)
+    return text
 
 
 def _floats(text: str, n: int, name: str) -> list[float]:
@@ -603,7 +604,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="with --resume: continue a run made by other code (version, commit, dirty state); logged")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a config field, e.g. ga.population=50")
     p.add_argument("--name", help="run directory name (run.name; default: the config's name)")
-    p.add_argument("--runs-dir", help="folder of run directories (run.runs_dir; default: runs)")
+    p.add_argument("--runs-dir", type=_out_folder, help="folder of run directories (run.runs_dir; default: runs)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.set_defaults(func=cmd_optimize)
@@ -640,7 +641,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("reproduce", help="the 2019 study: both models optimised, reference solver, crossing over, "
                                          "report with the table and Figs 1-7; resumable")
     p.add_argument("--name", default="paper", help="study directory name under --runs-dir (default paper)")
-    p.add_argument("--runs-dir", default="runs", help="folder of studies (default runs)")
+    p.add_argument("--runs-dir", type=_out_folder, default="runs", help="folder of studies (default runs)")
     p.add_argument("--optimizer", choices=("ga", "cma"), default="ga", help="optimiser of both models (default ga)")
     p.add_argument("--hill-optimizer", choices=("ga", "cma"), help="optimiser of the Hill model (overrides --optimizer)")
     p.add_argument("--huxley-optimizer", choices=("ga", "cma"), help="optimiser of the Huxley model")

@@ -32,7 +32,7 @@ import pandas as pd
 
 from .config import MUSCLES, Config, load_config, with_overrides
 from .errors import JumpoptError, RunDirError
-from .io import read_parquet, write_json_atomic, write_parquet_atomic, write_text_atomic
+from .io import check_writable, read_parquet, write_json_atomic, write_parquet_atomic, write_text_atomic
 
 CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs" / "paper"
 MODELS = ("hill", "huxley")
@@ -199,6 +199,10 @@ def _open_study(spec: StudySpec, resume: bool) -> None:
     if not resume:
         if p.exists():
             raise RunDirError(f"{p}: a study exists; add --resume to continue it, or choose another --name")
+        try:
+            check_writable(p, folder=True)
+        except JumpoptError as exc:
+            raise RunDirError(f"--runs-dir / --name: {exc}") from None
         p.mkdir(parents=True)
         from .runner import provenance
         write_json_atomic(f, {"spec": spec.science(), "configs": _config_hashes(spec),

@@ -171,3 +171,22 @@ def test_ctrl_c_prints_the_resume_command_that_finishes_the_run(world, tmp_path)
     optimize(with_overrides(load_config(cfg), {"run.runs_dir": str(runs), "run.name": "reference",
                                                "run.executor": "serial", "run.progress": False}))
     assert_same_run(runs / "interrupted", runs / "reference")
+
+
+def test_runs_dir_through_a_file_is_refused_before_work(world):
+    """--runs-dir naming a file, or run.runs_dir with a file on its path (optimize, reproduce): one line naming the
+    path, exit code 2, and the file untouched."""
+    afile = world / "afile"
+    afile.write_text("not a folder")
+    tiny = ["optimize", str(world / "tiny.toml"), "--name", "tiny", "--no-progress"]
+    cases = [
+        (tiny + ["--runs-dir", str(afile)], f"argument --runs-dir: {afile}: expected a folder, found a file"),
+        (tiny + ["--set", f"run.runs_dir={afile / 'sub'}"],
+         f"run.runs_dir / run.name: {afile / 'sub' / 'tiny'}: cannot write here, {afile} is a file"),
+        (["reproduce", "--runs-dir", str(afile)], f"argument --runs-dir: {afile}: expected a folder, found a file"),
+    ]
+    for argv, needle in cases:
+        p = _in_process(argv)
+        assert p.returncode == 2, argv
+        assert needle in p.stderr and len(p.stderr.strip().splitlines()) == 1, p.stderr
+    assert afile.read_text() == "not a folder"

@@ -40,8 +40,15 @@ from pathlib import Path
 import pandas as pd
 
 from ..config import MUSCLES, Config, config_hash, resolved_toml
-from ..errors import RunDirError
-from ..io import read_parquet, write_columns_atomic, write_json_atomic, write_parquet_atomic, write_text_atomic
+from ..errors import JumpoptError, RunDirError
+from ..io import (
+    check_writable,
+    read_parquet,
+    write_columns_atomic,
+    write_json_atomic,
+    write_parquet_atomic,
+    write_text_atomic,
+)
 
 CHECKPOINT_VERSION = 1
 SWITCH_COLUMNS = tuple(f"t_{m}" for m in MUSCLES)
@@ -112,6 +119,11 @@ class RunDir:
         p = rd.path
         if p.exists() and not p.is_dir():
             raise RunDirError(f"{p}: exists and is not a directory")
+        if not p.exists():
+            try:
+                check_writable(p, folder=True)      # a file on the path, or a folder this process may not write in
+            except JumpoptError as exc:
+                raise RunDirError(f"run.runs_dir / run.name: {exc}") from None
         stored = rd.stored_hash() if p.is_dir() else None
         if stored is not None and stored != want:
             raise RunDirError(f"{p}: holds a run of another config (config_hash {stored}, this config {want}); "
