@@ -125,6 +125,11 @@ def cmd_fit_fv(args) -> int:
     config = _load(args.config, args.set)  # validates the config; the Hill target uses its defaults (docs/model.md §11.4 (A.11))
     if args.plot:
         require("matplotlib", "--plot")
+    if not 0.0 <= args.eps < 0.5:       # the range of [huxley] eps (0: the unsmoothed rates, docs/model.md §11.4)
+        raise JumpoptError(f"--eps: expected a smoothing half-width in [0, 0.5) h, got {args.eps!r}")
+    if not (args.v_min < args.v_max and args.n_points >= 2):
+        raise JumpoptError(f"--v-min/--v-max/--n-points: expected v_min < v_max and at least 2 points, got "
+                           f"{args.v_min!r}, {args.v_max!r}, {args.n_points!r}")
     grid = np.linspace(args.v_min, args.v_max, args.n_points)
     if args.ce == "biophysical":
         return _fit_fv_biophysical(args, config, grid)

@@ -60,6 +60,8 @@ def test_integrator_heun_option_gives_the_heun_height():
     (("simulate", str(CONFIGS / "hill.toml"), "--switch-times", "1,2"), "--switch-times: expected 6"),
     (("simulate", str(CONFIGS / "hill.toml"), "--dt", "abc"), "invalid float value"),
     (("simulate", str(CONFIGS / "hill.toml"), "--dt", "-1"), "integrator.dt: expected a positive number"),
+    (("fit-fv", str(CONFIGS / "huxley.toml"), "--eps", "-0.1"), "--eps: expected a smoothing half-width in [0, 0.5) h"),
+    (("fit-fv", str(CONFIGS / "huxley.toml"), "--v-min", "3", "--v-max", "1"), "expected v_min < v_max"),
 ])
 def test_errors_are_one_line_exit_2(args, needle):
     """Bad input: one line on stderr naming the problem, exit code 2, no traceback."""

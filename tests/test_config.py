@@ -120,6 +120,32 @@ def test_parameter_set_from_file(tmp_path):
     assert config_hash(cfg) != h1
 
 
+@pytest.mark.parametrize("edit,needle", [
+    (lambda s: s.split("[muscles]")[0], "[muscles] table: missing"),
+    (lambda s: s.replace("mass = [2.4675672, 7.0736927, 16.943962, 55.76702]", "mass = [2.47, 7.07]"),
+     "segments.mass: expected 4 numbers, got [2.47, 7.07]"),
+    (lambda s: s.replace("rm = 11.25", "rm = \"fast\""), "hatze.rm: expected a number, got 'fast'"),
+    (lambda s: s.replace("[muscles.mtc_a2]\nankle", "[muscles.mtc_a2]\nankles"), "muscles.mtc_a2.ankle: missing"),
+    (lambda s: s.replace('names = ["sol", "gas", "vas", "rec", "glu", "ham"]', "names = [1, 2, 3, 4, 5, 6]"),
+     "muscles.names: expected 6 names"),
+])
+def test_a_malformed_parameter_set_file_names_the_key(tmp_path, edit, needle):
+    """A parameter-set file without a table or key of the shipped sets, or with a value of another shape: one line
+    naming the file and the key when the model is built (the shipped B, copied, builds as B)."""
+    from jumpopt.model.params import build_model_arrays
+    data = CONFIGS.parent / "jumpopt" / "data"
+    (tmp_path / "mine.toml").write_text(edit((data / "set_a.toml").read_text()))
+    (tmp_path / "b.toml").write_text((data / "set_b.toml").read_text())
+    (tmp_path / "c.toml").write_text('[model]\nparameter_set = "mine.toml"\n')
+    with pytest.raises(ConfigError) as err:
+        build_model_arrays(load_config(tmp_path / "c.toml"))
+    assert str(err.value).startswith(f"{tmp_path / 'mine.toml'}: ") and needle in str(err.value)
+    assert "\n" not in str(err.value)
+    copy_b = build_model_arrays(with_overrides(load_config(tmp_path / "c.toml"), {"model.parameter_set": "b.toml"}))
+    shipped_b = build_model_arrays(from_dict({"model": {"parameter_set": "B"}}))
+    assert (copy_b.sp == shipped_b.sp).all() and (copy_b.mp == shipped_b.mp).all()
+
+
 def test_com_distance_overrides_the_parameter_sets_d(wong_config):
     """model.com_distance replaces the set's d: wong2016 carries the C header's d4 = 0.292168 m (docs/model.md §1)."""
     from jumpopt.model.params import SP_D
