@@ -27,7 +27,8 @@ def check_writable(path, folder: bool = False) -> Path:
     want, other = ("folder", "file") if folder else ("file", "folder")
     if path.exists() and path.is_dir() != folder:
         raise JumpoptError(f"{path}: expected a {want}, found a {other}")
-    for p in (path if folder else path.parent, *(path if folder else path.parent).parents):
+    start = path if folder else path.parent
+    for p in (start, *start.parents):
         if p.exists():
             if not p.is_dir():
                 raise JumpoptError(f"{path}: cannot write here, {p} is a file")
