@@ -565,7 +565,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("simulate", help="simulate one jump")
     p.add_argument("config", help="experiment config (TOML)")
-    p.add_argument("--switch-times", metavar="T1,...,T6", help="six switch times in s (sol gas vas rec glu ham)")
+    p.add_argument("--switch-times", metavar="T1,...,T6",
+                   help="six switch times in s (sol gas vas rec glu ham); a first value below 0 needs the = form, "
+                        "--switch-times=-0.01,...")
     p.add_argument("--integrator", choices=("heun", "adaptive"))
     p.add_argument("--dt", type=float, help="Heun step (s)")
     p.add_argument("--switch-mode", choices=("stage", "breakpoint"))
@@ -725,6 +727,12 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("jumpopt: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # the reader of the output left (`jumpopt simulate ... | head`): stop quietly, as a shell tool does, and keep
+        # Python's exit-time flush of stdout from raising again
+        import os
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141                     # 128 + SIGPIPE
 
 
 if __name__ == "__main__":

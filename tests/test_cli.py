@@ -104,6 +104,18 @@ def test_plot_suffix_picks_the_format(tmp_path):
     assert sorted(x.name for x in tmp_path.iterdir()) == ["jump", "jump.svg"]
 
 
+def test_a_closed_pipe_ends_quietly():
+    """`jumpopt simulate ... | head -1`: the reader of the output has left; no traceback, exit code 141 (SIGPIPE).
+
+    The read end is closed at once, long before the child (which imports and simulates first) writes anything, so its
+    first write meets a pipe without a reader whatever the timing."""
+    p = subprocess.Popen([sys.executable, "-m", "jumpopt.cli", "simulate", str(CONFIGS / "hill.toml")],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    p.stdout.close()
+    err = p.stderr.read().decode()
+    assert p.wait(timeout=120) == 141 and "Traceback" not in err and err == ""
+
+
 def test_fit_fv_json():
     """`jumpopt fit-fv` recovers the 2019 rates within 1 % and reports the RMS misfit."""
     p = run("fit-fv", str(CONFIGS / "hill.toml"), "--json")
