@@ -1,7 +1,8 @@
 """The `jumpopt` command line: parses arguments and calls the library, nothing else.
 
 Every user error (a bad config, a missing file, a malformed option) is printed as one line on
-stderr and exits with code 2, without a traceback.
+stderr and exits with code 2, without a traceback; Ctrl-C exits with 130, and output into a closed
+pipe (`| head`) ends quietly with 141.
 """
 from __future__ import annotations
 
