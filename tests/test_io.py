@@ -1,5 +1,6 @@
 """Atomic writes: the output path checked before work, OS errors as one line naming the path, figure formats."""
 import os
+from pathlib import Path
 
 import pytest
 
@@ -20,11 +21,27 @@ def test_check_writable(tmp_path):
         check_writable(tmp_path)
     with pytest.raises(JumpoptError, match="expected a folder, found a file"):
         check_writable(afile, folder=True)
+    locked = tmp_path / "locked"
+    locked.mkdir(mode=0o555)
     if os.geteuid() != 0:                                           # root writes anywhere
-        locked = tmp_path / "locked"
-        locked.mkdir(mode=0o555)
-        with pytest.raises(JumpoptError, match="is not writable"):
+        with pytest.raises(JumpoptError, match=f"cannot write here, {locked} is not writable"):
             check_writable(locked / "out.csv")
+
+
+def test_check_writable_asks_the_nearest_existing_folder(tmp_path, monkeypatch):
+    """The write permission asked for is that of the nearest existing folder, for a new file and a new folder
+    (os.access patched to refuse that one folder, so the branch runs as root too, as on CI)."""
+    import jumpopt.io as jio
+    asked = []
+    monkeypatch.setattr(jio.os, "access", lambda p, mode: asked.append(Path(p)) or Path(p) != tmp_path)
+    with pytest.raises(JumpoptError, match=f"cannot write here, {tmp_path} is not writable"):
+        check_writable(tmp_path / "a" / "b" / "out.csv")
+    with pytest.raises(JumpoptError, match=f"{tmp_path} is not writable"):
+        check_writable(tmp_path / "new", folder=True)
+    assert asked == [tmp_path, tmp_path]
+    (tmp_path / "a").mkdir()
+    assert check_writable(tmp_path / "a" / "b" / "out.csv") == tmp_path / "a" / "b" / "out.csv"
+    assert asked[-1] == tmp_path / "a"
 
 
 def test_os_errors_name_the_path_and_leave_nothing(tmp_path):
