@@ -573,7 +573,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--dt", type=float, help="Heun step (s)")
     p.add_argument("--switch-mode", choices=("stage", "breakpoint"))
     p.add_argument("--out", type=_out_file, help="write the trajectory as parquet")
-    p.add_argument("--plot", type=_out_figure, help="draw stick figures, GRF and muscle forces (PNG, or the format of the suffix: pdf, svg, ...)")
+    p.add_argument("--plot", type=_out_figure,
+                   help="draw stick figures, GRF and muscle forces (PNG; a .pdf, .svg, ... suffix: that format)")
     p.add_argument("--json", action="store_true", help="print the result's scalar fields as one JSON object")
     _add_set(p)
     p.set_defaults(func=cmd_simulate)
@@ -595,7 +596,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("fit-hill", help="Hill curves (F-L, steady F-v, F-pCa) from a biophysical parameter set")
     p.add_argument("--params", default="tutorial", help="parameter set: tutorial or a TOML file")
     p.add_argument("--out", type=_out_file, help="write the curves as a CSV table (curve, x, force, force_norm)")
-    p.add_argument("--plot", type=_out_figure, help="draw the curves and the fitted Hill forms (PNG, or the format of the suffix: pdf, svg, ...)")
+    p.add_argument("--plot", type=_out_figure,
+                   help="draw the curves and the fitted Hill forms (PNG; a .pdf, .svg, ... suffix: that format)")
     p.add_argument("--json", action="store_true", help="print the curves and the fitted parameters as JSON")
     p.set_defaults(func=cmd_fit_hill)
 
@@ -680,7 +682,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--muscle", help="jump muscle of the hill/huxley fibre (default vas)")
     p.add_argument("--lengths", metavar="L1,L2,...", help="isometric lengths (L0 from the reference length)")
     p.add_argument("--out", type=_out_file, help="write the trajectory as parquet")
-    p.add_argument("--plot", type=_out_figure, help="draw the force (PNG, or the format of the suffix: pdf, svg, ...)")
+    p.add_argument("--plot", type=_out_figure, help="draw the force (PNG; a .pdf, .svg, ... suffix: that format)")
     p.add_argument("--json", action="store_true", help="print the result as one JSON object")
     p.add_argument("--details", action="store_true", help="JSON: add the stretch onsets (stiffness, force, Q0)")
     p.set_defaults(func=cmd_fibre)
@@ -691,7 +693,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--condition", default="both", help="regular, premovement or both (default both)")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a field, e.g. activation=0.06")
     p.add_argument("--out", type=_out_file, help="write the release trajectories as parquet")
-    p.add_argument("--plot", type=_out_figure, help="draw the shank angle against time (PNG, or the format of the suffix: pdf, svg, ...)")
+    p.add_argument("--plot", type=_out_figure,
+                   help="draw the shank angle against time (PNG; a .pdf, .svg, ... suffix: that format)")
     p.add_argument("--json", action="store_true", help="print the result as one JSON object")
     p.set_defaults(func=cmd_pendulum)
 
