@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import sys
 from pathlib import Path
 
@@ -567,8 +568,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("simulate", help="simulate one jump")
     p.add_argument("config", help="experiment config (TOML)")
     p.add_argument("--switch-times", metavar="T1,...,T6",
-                   help="six switch times in s (sol gas vas rec glu ham); a first value below 0 needs the = form, "
-                        "--switch-times=-0.01,...")
+                   help="six switch times in s (sol gas vas rec glu ham), e.g. --switch-times -0.01,0.05,0,0.03,0,0.02")
     p.add_argument("--integrator", choices=("heun", "adaptive"))
     p.add_argument("--dt", type=float, help="Heun step (s)")
     p.add_argument("--switch-mode", choices=("stage", "breakpoint"))
@@ -720,9 +720,24 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+# a negative number or list of numbers (-0.01, -1e-5, -0.01,0.05,...), which argparse would read as an option
+_NEGATIVE_VALUE = re.compile(r"^-\.?\d[\d.eE+,-]*$")
+
+
+def _negative_values(argv: list[str]) -> list[str]:
+    """`--opt -0.01,...` as `--opt=-0.01,...`, so that a value starting with a minus sign reaches its option."""
+    out: list[str] = []
+    for token in argv:
+        if out and out[-1].startswith("--") and "=" not in out[-1] and _NEGATIVE_VALUE.match(token):
+            out[-1] = f"{out[-1]}={token}"
+        else:
+            out.append(token)
+    return out
+
+
 def main(argv=None) -> int:
     """Entry point of the console script."""
-    args = build_parser().parse_args(argv)
+    args = build_parser().parse_args(_negative_values(sys.argv[1:] if argv is None else list(argv)))
     try:
         return args.func(args)
     except JumpoptError as exc:

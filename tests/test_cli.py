@@ -42,6 +42,28 @@ def test_switch_times_option_changes_the_jump():
     assert b["switch_times"][2] == 0.05 and abs(a["height"] - b["height"]) > 1e-3
 
 
+def test_negative_values_reach_their_option():
+    """A value that starts with a minus sign is the option's value, in the space form as in the = form."""
+    from jumpopt.cli import _negative_values, build_parser
+    argv = ["simulate", "c.toml", "--switch-times", "-0.01,0.05,0,0.03,0,0.02", "--dt", "-1e-5", "--json"]
+    assert _negative_values(argv) == ["simulate", "c.toml", "--switch-times=-0.01,0.05,0,0.03,0,0.02",
+                                      "--dt=-1e-5", "--json"]
+    args = build_parser().parse_args(_negative_values(argv))
+    assert args.switch_times == "-0.01,0.05,0,0.03,0,0.02" and args.dt == -1e-5
+    assert _negative_values(["--set", "x=-1", "-h"]) == ["--set", "x=-1", "-h"]     # no number: left alone
+
+
+def test_negative_switch_time_in_the_space_form_runs_that_jump():
+    """`--switch-times -0.01,...` (soleus on before t = 0) gives the library's height for those times."""
+    from jumpopt import simulate
+    T = (-0.01, 0.05, 0.0, 0.0285, 0.0, 0.0184)
+    p = run("simulate", str(CONFIGS / "hill.toml"), "--json", "--switch-times", ",".join(map(str, T)))
+    assert p.returncode == 0, p.stderr
+    cli = json.loads(p.stdout)
+    assert cli["switch_times"] == list(T)
+    assert cli["height"] == pytest.approx(simulate(CONFIGS / "hill.toml", T, record=False).height, abs=1e-12)
+
+
 def test_integrator_heun_option_gives_the_heun_height():
     """--integrator heun --dt 2e-5: the library's Heun height, fixed steps of dt, within O(dt^2) of adaptive."""
     from jumpopt import simulate
